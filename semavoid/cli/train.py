@@ -1,0 +1,99 @@
+"""``semavoid``: train a student to avoid classes (``semavoid +recipe=demo``)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import hydra
+import lightning as L
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from ..config import MetricsConfig, StudentConfig, section, validate_train_config
+from ..detectors import build_detector
+from ..detectors.io import extract_state_dict, read_state_dict, weights_module
+from ..distill.module import DistillationModule
+from ..errors import SemavoidError
+from ..eval.summary import format_summary, write_summary
+
+log = logging.getLogger("semavoid")
+
+__all__ = ["train", "main"]
+
+
+def _instantiate(node: Any) -> Any:
+    """hydra's instantiate, re-raising our own errors unwrapped so the CLI reports them in one line."""
+    try:
+        return instantiate(node)
+    except Exception as exc:
+        cause: BaseException | None = exc
+        while cause is not None and not isinstance(cause, SemavoidError):
+            cause = cause.__cause__ or cause.__context__
+        if cause is not None:
+            raise cause from None
+        raise
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    """Run one training from a composed config and return the held-out summary."""
+    validate_train_config(cfg)
+    L.seed_everything(int(cfg.seed), workers=True)
+    out_dir = Path(cfg.paths.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    datamodule = _instantiate(cfg.data)
+    teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
+    student_cfg = section(cfg.student, StudentConfig, "student")
+    student_spec = OmegaConf.to_container(cfg.student.detector, resolve=True)
+    student = build_detector(student_spec, load_weights=False)  # weights come from the teacher or from scratch
+    module = DistillationModule(teacher, student, student_init=student_cfg.init, loss=cfg.loss, optim=cfg.optim,
+                                student_spec=student_spec)
+    callbacks = [_instantiate(c) for c in (cfg.callbacks or {}).values() if c is not None]
+    logger = _instantiate(cfg.logger) if cfg.get("logger") else False
+    trainer = L.Trainer(**OmegaConf.to_container(cfg.trainer, resolve=True), callbacks=callbacks, logger=logger,
+                        default_root_dir=str(out_dir))
+    trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+
+    best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
+    if best and Path(best).is_file():
+        module.student.load_state_dict(extract_state_dict(read_state_dict(best)))
+        log.info("summary uses the best checkpoint by val/kl: %s", best)
+    if not trainer.is_global_zero:
+        return {}
+    if cfg.get("export_student", True):
+        torch.save(weights_module(module.student).state_dict(), out_dir / "student.pt")
+    metrics = section(cfg.metrics, MetricsConfig, "metrics")
+    summary = write_summary(
+        out_dir, module.teacher, module.student, datamodule.test_dataloader(), avoid=list(datamodule.avoid),
+        ks=metrics.ks, k=metrics.k, nms=metrics.nms, border=metrics.border, radius=metrics.kept_radius,
+        max_batches=cfg.summary.max_batches, extra={"global_step": int(trainer.global_step), "seed": int(cfg.seed)},
+    )
+    print(format_summary(summary))
+    print(f"wrote {out_dir / 'summary.json'}, avoidance_curve.png, overlays.png")
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def _hydra_main(cfg: DictConfig) -> float | None:
+    try:
+        summary = train(cfg)
+    except SemavoidError as exc:
+        # One readable line instead of a traceback wall: these errors say what is wrong and how to fix it.
+        print(f"semavoid: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    value = summary.get("student_on_mask") if summary else None
+    log.debug("summary: %s", json.dumps(summary))
+    return value  # the objective of a sweep (Optuna-style sweepers minimise it)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()

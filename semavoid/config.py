@@ -1,0 +1,132 @@
+"""Structured schemas of the config sections that are not instantiated by ``_target_``, and the start-up check.
+
+Every section is validated where it enters: unknown keys (typos) and wrong types fail with the valid keys listed.
+Instantiated sections (``data``, detectors) are checked against their constructor's signature.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from hydra.utils import get_method
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from .errors import ConfigError
+
+__all__ = ["LossConfig", "OptimConfig", "MetricsConfig", "StudentConfig", "section", "check_target_kwargs",
+           "validate_train_config"]
+
+
+@dataclass
+class LossConfig:
+    """``loss`` section.
+
+    Attributes:
+        mass_weight: weight of the optional extra term on the student's probability mass m on the mask; 0 in the
+            paper's recipes.
+        mass_form: ``linear`` adds ``w * m``; ``log`` adds ``w * log(1 + m / mass_floor)``, whose push on the mask
+            does not fade as m shrinks (it fades only once m is below ``mass_floor``).
+        mass_floor: see ``mass_form``.
+        train_dilate: pixels by which training masks are grown for the loss only (metrics use exact masks).
+    """
+
+    mass_weight: float = 0.0
+    mass_form: str = "linear"
+    mass_floor: float = 1e-3
+    train_dilate: int = 0
+
+
+@dataclass
+class OptimConfig:
+    """``optim`` section: AdamW and the warm-up + plateau schedule (see :class:`~semavoid.distill.WarmupPlateau`)."""
+
+    lr: float = 5e-4
+    weight_decay: float = 1e-4
+    betas: tuple[float, float] = (0.9, 0.999)
+    warmup_steps: int = 500
+    warmup_start_lr: float = 1e-9
+    plateau_factor: float = 0.5
+    plateau_patience: int = 30
+    plateau_threshold: float = 1e-4
+    min_lr: float = 0.0
+
+
+@dataclass
+class MetricsConfig:
+    """``metrics`` section: how keypoints are chosen for avoidance metrics.
+
+    Attributes:
+        ks: keypoint budgets for on-mask rates and the avoidance curve.
+        k: the budget reported in ``summary.json``.
+        nms: odd NMS window (0 = none).
+        border: border pixels without keypoints.
+        kept_radius: pixels within which a student keypoint reproduces a teacher keypoint.
+    """
+
+    ks: list[int] = field(default_factory=lambda: [16, 32, 64, 128, 256])
+    k: int = 64
+    nms: int = 5
+    border: int = 0
+    kept_radius: float = 2.0
+
+
+@dataclass
+class StudentConfig:
+    """``student`` section: ``init`` is ``teacher`` (copy the teacher's weights) or ``scratch``."""
+
+    init: str = "teacher"
+    detector: dict[str, Any] = field(default_factory=dict)
+
+
+def section(cfg: Any, schema: type, name: str) -> Any:
+    """Validate one config mapping against a dataclass schema and return a schema instance."""
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(schema), cfg if cfg is not None else {})
+    except OmegaConfBaseException as exc:
+        valid = [f.name for f in fields(schema)]
+        raise ConfigError(f"invalid '{name}' config: {exc.msg if hasattr(exc, 'msg') else exc}; valid keys: {valid}") from None
+    return OmegaConf.to_object(merged)
+
+
+def check_target_kwargs(name: str, spec: Mapping[str, Any]) -> None:
+    """Fail on keys of an ``_target_`` section that the target does not accept."""
+    target = spec.get("_target_")
+    if target is None:
+        raise ConfigError(f"'{name}' needs a _target_")
+    try:
+        fn = get_method(target)
+    except Exception as exc:
+        raise ConfigError(f"'{name}._target_' {target!r} cannot be imported: {exc}") from None
+    params = inspect.signature(fn).parameters
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return
+    unknown = sorted(k for k in spec if k not in params and not k.startswith("_"))
+    if unknown:
+        raise ConfigError(f"unknown '{name}' option(s) {unknown}; valid: {[p for p in params if p != 'self']}")
+
+
+TOP_LEVEL = {"data", "teacher", "student", "loss", "optim", "metrics", "trainer", "callbacks", "logger", "seed",
+             "paths", "ckpt_path", "task_name", "summary", "export_student", "recipe_name"}
+
+
+def validate_train_config(cfg: DictConfig) -> None:
+    """Check every section of the training config; raises :class:`ConfigError` naming the bad key."""
+    unknown = sorted(set(cfg.keys()) - TOP_LEVEL)
+    if unknown:
+        raise ConfigError(f"unknown top-level config key(s) {unknown}; valid: {sorted(TOP_LEVEL)}")
+    for name, schema in (("loss", LossConfig), ("optim", OptimConfig), ("metrics", MetricsConfig)):
+        section(cfg.get(name), schema, name)
+    student = section(cfg.student, StudentConfig, "student")
+    if student.init not in ("teacher", "scratch"):
+        raise ConfigError(f"student.init must be 'teacher' or 'scratch', got {student.init!r}")
+    check_target_kwargs("data", cfg.data)
+    from lightning import Trainer
+
+    allowed = set(inspect.signature(Trainer.__init__).parameters) - {"self", "callbacks", "logger"}
+    bad = sorted(set(cfg.trainer.keys()) - allowed)
+    if bad:
+        raise ConfigError(f"unknown trainer option(s) {bad} (see lightning.Trainer's arguments)")

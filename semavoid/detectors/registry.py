@@ -1,0 +1,78 @@
+"""Detectors by name: ``register_detector`` adds one, ``build_detector`` makes one from a config mapping."""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
+
+from hydra.utils import get_class
+
+from ..errors import ConfigError
+from .base import Detector
+
+__all__ = ["DETECTORS", "register_detector", "build_detector", "detector_spec_without_weights"]
+
+DETECTORS: dict[str, type[Detector]] = {}
+D = TypeVar("D", bound=type[Detector])
+
+
+def register_detector(name: str) -> Callable[[D], D]:
+    """Class decorator: make a :class:`Detector` subclass buildable as ``{name: <name>, ...}``."""
+
+    def deco(cls: D) -> D:
+        if not (isinstance(cls, type) and issubclass(cls, Detector)):
+            raise TypeError(f"{cls!r} is not a semavoid.detectors.Detector subclass")
+        if name in DETECTORS and DETECTORS[name] is not cls:
+            raise ValueError(f"detector name {name!r} is already registered to {DETECTORS[name].__qualname__}")
+        DETECTORS[name] = cls
+        return cls
+
+    return deco
+
+
+def _resolve(spec: Mapping[str, Any]) -> tuple[type[Detector], dict[str, Any]]:
+    kwargs = dict(spec)
+    name, target = kwargs.pop("name", None), kwargs.pop("_target_", None)
+    if (name is None) == (target is None):
+        raise ConfigError(f"a detector config needs exactly one of 'name' or '_target_', got keys {sorted(spec)}")
+    if name is not None:
+        if name not in DETECTORS:
+            raise ConfigError(f"unknown detector {name!r}; registered detectors: {', '.join(sorted(DETECTORS))}")
+        return DETECTORS[name], kwargs
+    try:
+        cls = get_class(target)
+    except Exception as exc:
+        raise ConfigError(f"cannot import detector class {target!r}: {exc}") from None
+    if not (isinstance(cls, type) and issubclass(cls, Detector)):
+        raise ConfigError(f"{target!r} is not a semavoid.detectors.Detector subclass")
+    return cls, kwargs
+
+
+def build_detector(spec: Mapping[str, Any], *, load_weights: bool = True) -> Detector:
+    """Make a detector from ``{name|_target_: ..., weights: null|name|path, **constructor kwargs}``.
+
+    Unknown constructor arguments fail with the list of valid ones (no silent typos). ``weights`` (a file path or a
+    name in the class's ``named_weights``) is loaded after construction unless ``load_weights`` is False.
+    """
+    from .io import load_detector_weights  # io imports this module's siblings; keep the import lazy
+
+    cls, kwargs = _resolve(spec)
+    weights = kwargs.pop("weights", None)
+    params = inspect.signature(cls.__init__).parameters
+    if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        allowed = [p for p in params if p != "self"]
+        unknown = sorted(set(kwargs) - set(allowed))
+        if unknown:
+            raise ConfigError(
+                f"{cls.__name__} got unknown option(s) {unknown}; valid options: {allowed + ['weights']}"
+            )
+    det = cls(**kwargs)
+    if weights is not None and load_weights:
+        load_detector_weights(det, str(weights))
+    return det
+
+
+def detector_spec_without_weights(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """The same detector config with ``weights`` removed (a randomly initialised network)."""
+    return {k: v for k, v in spec.items() if k != "weights"}

@@ -1,0 +1,160 @@
+"""DistillationModule: a frozen teacher, a trainable student and the masked KL between their keypoint maps."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from ..config import LossConfig, OptimConfig, section
+from ..detectors.base import Detector
+from ..errors import ConfigError
+from ..losses import mask_probability_mass, masked_kl_per_image
+from .schedule import WarmupPlateau
+
+__all__ = ["DistillationModule", "init_student_from_teacher"]
+
+
+def init_student_from_teacher(student: Detector, teacher: Detector) -> None:
+    """Copy the teacher's weights into the student; they must share the architecture exactly."""
+    if type(student) is not type(teacher):
+        raise ConfigError(
+            f"student.init=teacher needs the same architecture: teacher is {type(teacher).__name__}, "
+            f"student is {type(student).__name__} (use student.init=scratch or the same detector)"
+        )
+    t_state, s_state = teacher.state_dict(), student.state_dict()
+    mismatch = [k for k in t_state if k not in s_state or s_state[k].shape != t_state[k].shape]
+    if mismatch or set(s_state) - set(t_state):
+        raise ConfigError(f"student.init=teacher: teacher and student differ in shape at {mismatch[:3]} "
+                          "(same detector class, different options?)")
+    student.load_state_dict(t_state)
+
+
+def dilate_batch_mask(mask: Tensor, pixels: int) -> Tensor:
+    """Grow a bool ``(B,H,W)`` mask by ``pixels`` (square window) on the device."""
+    if pixels <= 0:
+        return mask
+    return F.max_pool2d(mask[:, None].float(), 2 * pixels + 1, stride=1, padding=pixels)[:, 0] > 0
+
+
+class DistillationModule(L.LightningModule):
+    """Trains ``student`` so that its spatial softmax matches the teacher's with the avoided classes removed.
+
+    Batches are ``{"image": (B,3,H,W) in [0,1], "mask": bool (B,H,W)}``. The teacher is frozen: eval mode, no
+    gradients, not in the optimizer, and left out of checkpoints unless ``save_teacher`` (it is restored from the
+    running teacher when a checkpoint without it is loaded).
+
+    Args:
+        teacher: any :class:`~semavoid.detectors.Detector`.
+        student: any :class:`~semavoid.detectors.Detector` (same class as the teacher when ``student_init='teacher'``).
+        student_init: ``teacher`` (copy the teacher's weights) or ``scratch`` (keep the student's own init).
+        loss: :class:`~semavoid.config.LossConfig` or a mapping.
+        optim: :class:`~semavoid.config.OptimConfig` or a mapping.
+        save_teacher: keep the teacher's weights in checkpoints.
+        student_spec: the student's detector config, stored in the checkpoint so it can be rebuilt.
+    """
+
+    def __init__(self, teacher: Detector, student: Detector, *, student_init: str = "teacher",
+                 loss: LossConfig | dict | None = None, optim: OptimConfig | dict | None = None,
+                 save_teacher: bool = False, student_spec: dict | None = None):
+        super().__init__()
+        if student_init not in ("teacher", "scratch"):
+            raise ConfigError(f"student_init must be 'teacher' or 'scratch', got {student_init!r}")
+        self.loss_cfg = loss if isinstance(loss, LossConfig) else section(loss, LossConfig, "loss")
+        self.optim_cfg = optim if isinstance(optim, OptimConfig) else section(optim, OptimConfig, "optim")
+        if self.loss_cfg.mass_form not in ("linear", "log") or self.loss_cfg.mass_floor <= 0:
+            raise ConfigError(f"loss.mass_form must be linear or log and mass_floor > 0, got {self.loss_cfg}")
+        self.save_hyperparameters({"student_init": student_init, "loss": asdict(self.loss_cfg),
+                                   "optim": asdict(self.optim_cfg), "save_teacher": save_teacher,
+                                   "student_spec": student_spec})
+        self.teacher = teacher.requires_grad_(False).eval()
+        self.student = student
+        if student_init == "teacher":
+            init_student_from_teacher(student, teacher)
+        self.save_teacher = save_teacher
+        self.register_buffer("excluded_images", torch.zeros((), dtype=torch.long))
+        self.register_buffer("nonfinite_images", torch.zeros((), dtype=torch.long))
+        self._val_sum = torch.zeros(2, dtype=torch.float64)
+
+    def train(self, mode: bool = True) -> DistillationModule:
+        super().train(mode)
+        self.teacher.eval()  # frozen statistics whatever Lightning toggles
+        return self
+
+    def forward(self, images: Tensor) -> Tensor:
+        """Student logits ``(B,1,H,W)``."""
+        return self.student(images)
+
+    @torch.no_grad()
+    def teacher_logits(self, images: Tensor) -> Tensor:
+        """Teacher logits ``(B,1,H,W)``, without gradients."""
+        return self.teacher(images)
+
+    def _loss(self, batch: dict) -> tuple[Tensor, dict[str, Tensor]]:
+        images, mask = batch["image"], batch["mask"]
+        t = self.teacher_logits(images)
+        s = self.student(images)
+        train_mask = dilate_batch_mask(mask, self.loss_cfg.train_dilate)
+        res = masked_kl_per_image(t, s, train_mask)
+        n_valid = res.valid.sum()
+        kl = res.kl[res.valid].sum() / n_valid.clamp_min(1) if bool(n_valid > 0) else s.float().sum() * 0.0
+        loss = kl
+        c = self.loss_cfg
+        if c.mass_weight > 0:
+            mass = mask_probability_mass(s, train_mask)
+            loss = loss + c.mass_weight * (mass if c.mass_form == "linear" else torch.log1p(mass / c.mass_floor))
+        return loss, {"kl": kl.detach(), "valid": res.valid, "nonfinite": res.nonfinite, "teacher": t, "student": s}
+
+    def training_step(self, batch: dict, batch_idx: int) -> Tensor:
+        loss, out = self._loss(batch)
+        # Images without a target (all masked, NaN/inf teacher) are left out of the loss and counted.
+        self.excluded_images += (~out["valid"]).sum()
+        self.nonfinite_images += out["nonfinite"].sum()
+        b = batch["image"].shape[0]
+        self.log("train/loss", loss.detach(), prog_bar=True, batch_size=b)
+        self.log("train/kl", out["kl"], batch_size=b)
+        self.log("train/excluded_images", self.excluded_images.float(), batch_size=b)
+        self.log("train/nonfinite_images", self.nonfinite_images.float(), batch_size=b)
+        return loss
+
+    def validation_step(self, batch: dict, batch_idx: int) -> dict[str, Tensor]:
+        images, mask = batch["image"], batch["mask"]
+        t = self.teacher_logits(images)
+        s = self.student(images)
+        res = masked_kl_per_image(t, s, mask)
+        self._val_sum += torch.stack([res.kl[res.valid].sum().double().cpu(), res.valid.sum().double().cpu()])
+        return {"teacher_logits": t, "student_logits": s, "mask": mask}
+
+    def on_validation_epoch_start(self) -> None:
+        self._val_sum = torch.zeros(2, dtype=torch.float64)
+
+    def on_validation_epoch_end(self) -> None:
+        total = self.trainer.strategy.reduce(self._val_sum.to(self.device), reduce_op="sum")
+        val_kl = float(total[0] / total[1]) if float(total[1]) > 0 else float("nan")
+        self.log("val/kl", val_kl, prog_bar=True)
+        if self.trainer.sanity_checking:
+            return
+        sched = self.lr_schedulers()
+        if isinstance(sched, WarmupPlateau):
+            sched.report(val_kl)
+            self.log("val/lr_scale", sched.scale)
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        o = self.optim_cfg
+        opt = torch.optim.AdamW(self.student.parameters(), lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+        sched = WarmupPlateau(opt, warmup_steps=o.warmup_steps, start_lr=o.warmup_start_lr, factor=o.plateau_factor,
+                              patience=o.plateau_patience, threshold=o.plateau_threshold, min_lr=o.min_lr)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step", "frequency": 1}}
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if not self.save_teacher:
+            checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items() if not k.startswith("teacher.")}
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        state = checkpoint["state_dict"]
+        if not any(k.startswith("teacher.") for k in state):
+            state.update({f"teacher.{k}": v for k, v in self.teacher.state_dict().items()})

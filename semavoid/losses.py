@@ -1,0 +1,134 @@
+"""The distillation loss of the Misanthrope paper and optional extra terms.
+
+All maps are dense logit maps over pixels. Probabilities are spatial softmaxes over all ``H*W`` pixels of an image.
+Everything is computed in float32 with log-sum-exp, so AMP inputs (float16/bfloat16) and very large logits give
+finite results.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+__all__ = ["MaskedKL", "masked_distillation_kl", "masked_kl_per_image", "mask_probability_mass"]
+
+
+class MaskedKL(NamedTuple):
+    """Per-image result of :func:`masked_kl_per_image`.
+
+    Attributes:
+        kl: ``(B,)`` float32 KL(P̂_T ‖ P_S) per image; 0 where ``valid`` is False.
+        valid: ``(B,)`` bool, False for images without a target (every pixel masked, or non-finite teacher logits).
+        nonfinite: ``(B,)`` bool, True where the teacher logits held NaN or +inf (such images are not valid).
+    """
+
+    kl: Tensor
+    valid: Tensor
+    nonfinite: Tensor
+
+
+def _flatten_maps(logits: Tensor, name: str) -> Tensor:
+    if logits.dim() == 4:
+        if logits.shape[1] != 1:
+            raise ValueError(f"{name} must be (B,1,H,W) or (B,H,W), got {tuple(logits.shape)}")
+        logits = logits[:, 0]
+    if logits.dim() != 3:
+        raise ValueError(f"{name} must be (B,1,H,W) or (B,H,W), got {tuple(logits.shape)}")
+    return logits.flatten(1).float()
+
+
+def _flatten_mask(mask: Tensor, like: Tensor) -> Tensor:
+    if mask.dim() == 4:
+        mask = mask[:, 0]
+    if mask.dtype != torch.bool:
+        raise TypeError(f"mask must be a bool tensor (True = class to avoid), got {mask.dtype}")
+    flat = mask.flatten(1)
+    if flat.shape != like.shape:
+        raise ValueError(f"mask has {tuple(mask.shape)} pixels, logits have {tuple(like.shape)} (flattened)")
+    return flat
+
+
+def masked_kl_per_image(teacher_logits: Tensor, student_logits: Tensor, mask: Tensor) -> MaskedKL:
+    """KL(P̂_T ‖ P_S) for every image of a batch.
+
+    P_T is the spatial softmax of the teacher's logits, zeroed where ``mask`` is True and renormalised; P_S is the
+    spatial softmax of the student's logits. Zeroing then renormalising the softmax equals a softmax over the
+    unmasked pixels only, which is how it is computed (log-sum-exp of the logits with masked pixels at -inf).
+
+    Args:
+        teacher_logits: ``(B,1,H,W)`` or ``(B,H,W)``; treated as a constant (no gradient flows to it).
+        student_logits: same shape as ``teacher_logits``.
+        mask: bool ``(B,H,W)`` or ``(B,1,H,W)``, True on pixels of the classes to avoid.
+
+    Returns:
+        :class:`MaskedKL` with ``kl`` ``(B,)``, ``valid`` ``(B,)`` and ``nonfinite`` ``(B,)``.
+    """
+    t = _flatten_maps(teacher_logits, "teacher_logits").detach()
+    s = _flatten_maps(student_logits, "student_logits")
+    if t.shape != s.shape:
+        raise ValueError(f"teacher and student maps differ: {tuple(teacher_logits.shape)} vs {tuple(student_logits.shape)}")
+    m = _flatten_mask(mask, t)
+
+    # -inf teacher logits are legitimate "no mass" pixels; NaN and +inf are not and disqualify the image.
+    nonfinite = (torch.isnan(t) | (t == float("inf"))).any(dim=1)
+    excluded = m | torch.isneginf(t)
+    t = t.masked_fill(excluded | nonfinite[:, None], float("-inf"))
+    log_z = torch.logsumexp(t, dim=1, keepdim=True)
+    valid = torch.isfinite(log_z[:, 0]) & ~nonfinite
+
+    # where() before the product: 0 * (-inf) must never be formed, neither in forward nor backward.
+    log_pt = torch.where(excluded | ~valid[:, None], torch.zeros_like(t), t - log_z)
+    pt = torch.where(excluded | ~valid[:, None], torch.zeros_like(t), log_pt.exp())
+    log_ps = torch.log_softmax(s, dim=1)
+    kl = (pt * (log_pt - log_ps)).sum(dim=1)
+    return MaskedKL(kl=kl, valid=valid, nonfinite=nonfinite)
+
+
+def masked_distillation_kl(
+    teacher_logits: Tensor, student_logits: Tensor, mask: Tensor, *, return_excluded: bool = False
+) -> Tensor | tuple[Tensor, Tensor]:
+    """The Misanthrope loss: mean over images of KL(P̂_T ‖ P_S).
+
+    Images without a target (mask covers every pixel that carries teacher mass, or NaN/inf teacher logits) are left
+    out of the mean. If no image of the batch has a target the result is a zero that still depends on the student's
+    logits, so ``backward()`` works and gives zero gradients.
+
+    Args:
+        teacher_logits: ``(B,1,H,W)`` or ``(B,H,W)`` teacher logits.
+        student_logits: same shape, student logits (the only input that receives gradients).
+        mask: bool ``(B,H,W)`` or ``(B,1,H,W)``, True = class to avoid.
+        return_excluded: also return the number of excluded images as a 0-dim int64 tensor.
+
+    Returns:
+        scalar float32 loss, or ``(loss, n_excluded)``.
+    """
+    res = masked_kl_per_image(teacher_logits, student_logits, mask)
+    n_valid = res.valid.sum()
+    if bool(n_valid > 0):
+        loss = res.kl[res.valid].sum() / n_valid
+    else:
+        loss = student_logits.float().sum() * 0.0
+    if return_excluded:
+        return loss, (~res.valid).sum()
+    return loss
+
+
+def mask_probability_mass(student_logits: Tensor, mask: Tensor) -> Tensor:
+    """Mean over images of the student's spatial-softmax mass on masked pixels, in [0, 1].
+
+    An optional extra term beside the KL (off in the paper's recipes): the KL's gradient on a masked pixel is
+    P_S(p), the same as this term's up to the factor, so weighting it ``w`` pushes masked pixels down ``1 + w``
+    times harder while leaving the unmasked target untouched.
+
+    Args:
+        student_logits: ``(B,1,H,W)`` or ``(B,H,W)``.
+        mask: bool ``(B,H,W)`` or ``(B,1,H,W)``.
+
+    Returns:
+        scalar float32.
+    """
+    s = _flatten_maps(student_logits, "student_logits")
+    m = _flatten_mask(mask, s)
+    return (torch.softmax(s, dim=1) * m).sum(dim=1).mean()

@@ -1,0 +1,94 @@
+"""The Hydra CLI: every recipe composes and validates, failures are loud, and a real (tiny) run works."""
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from semavoid.config import validate_train_config
+from semavoid.errors import ConfigError
+
+from .conftest import TINY_TRAIN, compose_config
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPES = sorted(p.stem for p in (ROOT / "recipes").glob("*.yaml"))
+
+
+def run_cli(args, cwd, timeout=600, exe="semavoid"):
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "2"}
+    return subprocess.run([exe, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def test_recipes_folder_is_the_packaged_recipe_group():
+    assert (ROOT / "recipes").resolve() == (ROOT / "semavoid" / "conf" / "recipe").resolve()
+    assert "demo" in RECIPES
+
+
+@pytest.mark.parametrize("recipe", RECIPES)
+def test_every_recipe_composes_and_validates(recipe, tmp_path):
+    cfg = compose_config([f"+recipe={recipe}"], str(tmp_path))
+    validate_train_config(cfg)
+    OmegaConf.to_container(cfg, resolve=True)
+
+
+def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
+    cfg = compose_config(["+loss.mass_wieght=1"], str(tmp_path))
+    with pytest.raises(ConfigError, match="mass_wieght"):
+        validate_train_config(cfg)
+    cfg = compose_config(["+trainer.max_stepz=1"], str(tmp_path))
+    with pytest.raises(ConfigError, match="max_stepz"):
+        validate_train_config(cfg)
+    cfg = compose_config(["+data.avod=[car]"], str(tmp_path))
+    with pytest.raises(ConfigError, match="avod"):
+        validate_train_config(cfg)
+
+
+def test_unknown_recipe_fails_loudly(tmp_path):
+    res = run_cli(["+recipe=does_not_exist", f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path)
+    assert res.returncode != 0 and "recipe/does_not_exist" in res.stderr
+    assert not (tmp_path / "run" / "summary.json").exists()
+
+
+def test_unknown_class_fails_with_one_readable_line(tmp_path):
+    res = run_cli(["+recipe=demo", "data.avoid=[pedestrian]", f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path)
+    assert res.returncode == 2
+    assert "semavoid: error: unknown class name(s) ['pedestrian']" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.slow
+def test_demo_cli_runs_end_to_end_outside_the_repo(tmp_path):
+    out = tmp_path / "run"
+    res = run_cli(["+recipe=demo", *TINY_TRAIN, f"hydra.run.dir={out}", "seed=7"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"k", "teacher_on_mask", "student_on_mask", "kept_unmasked", "avoid"} <= set(summary)
+    assert summary["seed"] == 7 and summary["avoid"] == ["person"] and summary["global_step"] == 4
+    for f in ("avoidance_curve.png", "overlays.png", "student.pt", "checkpoints/last.ckpt", "csv/metrics.csv"):
+        assert (out / f).is_file(), f
+    assert "teacher on mask" in res.stdout
+
+
+@pytest.mark.slow
+def test_multirun_sweeps_two_values(tmp_path):
+    sweep = tmp_path / "sweep"
+    res = run_cli(["-m", "+recipe=demo", *TINY_TRAIN, "trainer.max_steps=2", "data.avoid=[person],[car]",
+                   f"hydra.sweep.dir={sweep}"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    avoids = sorted(json.loads((sweep / str(i) / "summary.json").read_text())["avoid"][0] for i in (0, 1))
+    assert avoids == ["car", "person"]
+
+
+@pytest.mark.slow
+def test_wheel_ships_configs_and_recipes(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
+                          str(tmp_path), str(ROOT)], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    names = zipfile.ZipFile(next(tmp_path.glob("semavoid-*.whl"))).namelist()
+    for needed in ("semavoid/conf/config.yaml", "semavoid/conf/recipe/demo.yaml", "semavoid/conf/__init__.py",
+                   "semavoid/assets/demo_teacher.pt"):
+        assert needed in names, needed

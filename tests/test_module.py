@@ -1,0 +1,114 @@
+import lightning as L
+import pytest
+import torch
+
+from semavoid.callbacks import AvoidanceRate, KeypointOverlays
+from semavoid.detectors import Detector, build_detector
+from semavoid.distill import DistillationModule, WarmupPlateau
+from semavoid.errors import ConfigError
+
+
+def tiny(width=4):
+    return build_detector({"name": "tiny_cnn", "width": width})
+
+
+def trainer(tmp_path, **kw):
+    args = dict(max_steps=4, val_check_interval=2, limit_val_batches=1, check_val_every_n_epoch=None,
+                accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                num_sanity_val_steps=0, default_root_dir=str(tmp_path))
+    args.update(kw)
+    return L.Trainer(**args)
+
+
+def test_student_init_from_teacher_copies_weights_and_scratch_does_not():
+    teacher = tiny()
+    m = DistillationModule(teacher, tiny(), student_init="teacher")
+    assert all(torch.equal(a, b) for a, b in zip(m.teacher.state_dict().values(), m.student.state_dict().values()))
+    m = DistillationModule(tiny(), tiny(), student_init="scratch")
+    assert not all(torch.equal(a, b) for a, b in zip(m.teacher.state_dict().values(), m.student.state_dict().values()))
+
+
+def test_init_from_teacher_needs_the_same_architecture():
+    with pytest.raises(ConfigError, match="same architecture"):
+        DistillationModule(build_detector({"name": "classical"}), tiny(), student_init="teacher")
+    with pytest.raises(ConfigError, match="differ in shape"):
+        DistillationModule(tiny(4), tiny(8), student_init="teacher")
+
+
+def test_training_updates_only_the_student_and_keeps_teacher_frozen(tmp_path, tiny_datamodule):
+    teacher = tiny()
+    before = {k: v.clone() for k, v in teacher.state_dict().items()}
+    m = DistillationModule(teacher, tiny(), student_init="teacher", optim={"warmup_steps": 0, "lr": 1e-2})
+    student_before = {k: v.clone() for k, v in m.student.state_dict().items()}
+    callbacks = [AvoidanceRate(ks=[4, 8], nms=3), KeypointOverlays(k=8, nms=3, every_n_validations=1)]
+    t = trainer(tmp_path, callbacks=callbacks)
+    t.fit(m, datamodule=tiny_datamodule)
+    assert t.global_step == 4
+    assert all(torch.equal(before[k], v) for k, v in m.teacher.state_dict().items())
+    assert not m.teacher.training and not any(p.requires_grad for p in m.teacher.parameters())
+    assert any(not torch.equal(student_before[k], v) for k, v in m.student.state_dict().items())
+    opt_params = {id(p) for g in t.optimizers[0].param_groups for p in g["params"]}
+    assert opt_params == {id(p) for p in m.student.parameters()}
+    logged = t.callback_metrics
+    assert {"val/kl", "val/student_on_mask@8", "val/kept@8", "train/loss"} <= set(logged)
+    assert callbacks[1].last_path is not None and callbacks[1].last_path.is_file()
+
+
+def test_checkpoint_leaves_out_the_teacher_and_restores_it(tmp_path, tiny_datamodule):
+    m = DistillationModule(tiny(), tiny(), student_init="teacher")
+    t = trainer(tmp_path, max_steps=2, enable_checkpointing=True)
+    t.fit(m, datamodule=tiny_datamodule)
+    path = tmp_path / "m.ckpt"
+    t.save_checkpoint(path)
+    ckpt = torch.load(path, weights_only=True)
+    assert ckpt["state_dict"] and not any(k.startswith("teacher.") for k in ckpt["state_dict"])
+    assert "teacher" not in ckpt["hyper_parameters"] and "student" not in ckpt["hyper_parameters"]
+    m2 = DistillationModule(tiny(), tiny(), student_init="scratch")
+    t2 = trainer(tmp_path, max_steps=3)
+    t2.fit(m2, datamodule=tiny_datamodule, ckpt_path=str(path))
+    assert t2.global_step == 3
+
+
+def test_plateau_counts_validations_in_lightning(tmp_path, tiny_datamodule):
+    # threshold 0.99: nothing after the first validation counts as an improvement.
+    m = DistillationModule(tiny(), tiny(), optim={"warmup_steps": 0, "lr": 1e-3, "plateau_patience": 2,
+                                                  "plateau_threshold": 0.99})
+    t = trainer(tmp_path, max_steps=12)
+    t.fit(m, datamodule=tiny_datamodule)
+    sched = t.lr_scheduler_configs[0].scheduler
+    assert isinstance(sched, WarmupPlateau) and sched.num_reports == 6
+    assert sched.reductions == [3, 5]
+    assert t.optimizers[0].param_groups[0]["lr"] == pytest.approx(1e-3 / 4)
+
+
+class NaNFirstImage(Detector):
+    """A teacher whose first image of every batch has NaN logits."""
+
+    def logits(self, x):
+        out = x.mean(1, keepdim=True).clone()
+        out[0] = float("nan")
+        return out
+
+
+def test_nan_teacher_images_are_skipped_and_counted(tmp_path, tiny_datamodule):
+    m = DistillationModule(NaNFirstImage(), tiny(), student_init="scratch")
+    trainer(tmp_path, max_steps=3).fit(m, datamodule=tiny_datamodule)
+    assert m.nonfinite_images.item() == 3 and m.excluded_images.item() >= 3
+    assert all(torch.isfinite(p).all() for p in m.student.parameters())
+
+
+def test_all_masked_batches_are_counted_not_nan(tmp_path):
+    from semavoid.data import SemanticDataModule
+
+    class AllMasked(torch.utils.data.Dataset):
+        def __len__(self):
+            return 8
+
+        def __getitem__(self, i):
+            return {"image": torch.rand(3, 16, 16), "mask": torch.ones(16, 16, dtype=torch.bool), "name": str(i)}
+
+    dm = SemanticDataModule(AllMasked(), AllMasked(), None, batch_size=4)
+    m = DistillationModule(tiny(), tiny())
+    t = trainer(tmp_path, max_steps=2)
+    t.fit(m, datamodule=dm)
+    assert m.excluded_images.item() == 8 and torch.isfinite(t.callback_metrics["train/loss"])
