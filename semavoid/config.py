@@ -17,8 +17,15 @@ from omegaconf.errors import OmegaConfBaseException
 
 from .errors import ConfigError
 
-__all__ = ["LossConfig", "OptimConfig", "MetricsConfig", "StudentConfig", "section", "check_target_kwargs",
-           "validate_train_config"]
+__all__ = [
+    "LossConfig",
+    "OptimConfig",
+    "MetricsConfig",
+    "StudentConfig",
+    "section",
+    "check_target_kwargs",
+    "validate_train_config",
+]
 
 
 @dataclass
@@ -84,11 +91,15 @@ class StudentConfig:
 
 def section(cfg: Any, schema: type, name: str) -> Any:
     """Validate one config mapping against a dataclass schema and return a schema instance."""
+    if isinstance(cfg, DictConfig):
+        cfg = OmegaConf.to_container(cfg, resolve=True)  # interpolations point outside the section
     try:
         merged = OmegaConf.merge(OmegaConf.structured(schema), cfg if cfg is not None else {})
     except OmegaConfBaseException as exc:
         valid = [f.name for f in fields(schema)]
-        raise ConfigError(f"invalid '{name}' config: {exc.msg if hasattr(exc, 'msg') else exc}; valid keys: {valid}") from None
+        raise ConfigError(
+            f"invalid '{name}' config: {exc.msg if hasattr(exc, 'msg') else exc}; valid keys: {valid}"
+        ) from None
     return OmegaConf.to_object(merged)
 
 
@@ -109,8 +120,24 @@ def check_target_kwargs(name: str, spec: Mapping[str, Any]) -> None:
         raise ConfigError(f"unknown '{name}' option(s) {unknown}; valid: {[p for p in params if p != 'self']}")
 
 
-TOP_LEVEL = {"data", "teacher", "student", "loss", "optim", "metrics", "trainer", "callbacks", "logger", "seed",
-             "paths", "ckpt_path", "task_name", "summary", "export_student", "recipe_name"}
+TOP_LEVEL = {
+    "data",
+    "teacher",
+    "student",
+    "loss",
+    "optim",
+    "metrics",
+    "trainer",
+    "callbacks",
+    "logger",
+    "seed",
+    "paths",
+    "ckpt_path",
+    "task_name",
+    "summary",
+    "export_student",
+    "recipe_name",
+}
 
 
 def validate_train_config(cfg: DictConfig) -> None:

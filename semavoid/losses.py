@@ -68,7 +68,9 @@ def masked_kl_per_image(teacher_logits: Tensor, student_logits: Tensor, mask: Te
     t = _flatten_maps(teacher_logits, "teacher_logits").detach()
     s = _flatten_maps(student_logits, "student_logits")
     if t.shape != s.shape:
-        raise ValueError(f"teacher and student maps differ: {tuple(teacher_logits.shape)} vs {tuple(student_logits.shape)}")
+        raise ValueError(
+            f"teacher and student maps differ: {tuple(teacher_logits.shape)} vs {tuple(student_logits.shape)}"
+        )
     m = _flatten_mask(mask, t)
 
     # -inf teacher logits are legitimate "no mass" pixels; NaN and +inf are not and disqualify the image.
@@ -106,10 +108,7 @@ def masked_distillation_kl(
     """
     res = masked_kl_per_image(teacher_logits, student_logits, mask)
     n_valid = res.valid.sum()
-    if bool(n_valid > 0):
-        loss = res.kl[res.valid].sum() / n_valid
-    else:
-        loss = student_logits.float().sum() * 0.0
+    loss = res.kl[res.valid].sum() / n_valid if bool(n_valid > 0) else student_logits.float().sum() * 0.0
     if return_excluded:
         return loss, (~res.valid).sum()
     return loss

@@ -20,8 +20,13 @@ def _to_uint8(image: Tensor | np.ndarray) -> np.ndarray:
     return np.ascontiguousarray((np.clip(a, 0, 1) * 255).astype(np.uint8))
 
 
-def draw_keypoints(image: Tensor | np.ndarray, keypoints: Tensor | np.ndarray, mask: Tensor | np.ndarray | None = None,
-                   colour: tuple[int, int, int] = (255, 255, 0), scale: int = 2) -> np.ndarray:
+def draw_keypoints(
+    image: Tensor | np.ndarray,
+    keypoints: Tensor | np.ndarray,
+    mask: Tensor | np.ndarray | None = None,
+    colour: tuple[int, int, int] = (255, 255, 0),
+    scale: int = 2,
+) -> np.ndarray:
     """RGB uint8 picture of ``image`` ``(3,H,W)``/``(H,W,3)`` in [0,1], the mask tinted red, keypoints ``(K,2)``
     (x, y) as circles; upscaled ``scale`` times so small images stay legible."""
     rgb = _to_uint8(image)
@@ -53,8 +58,15 @@ def overlay_grid(rows: Sequence[Sequence[np.ndarray]], titles: Sequence[str] = (
     return out
 
 
-def line_plot(series: Mapping[str, tuple[Sequence[float], Sequence[float]]], *, title: str = "",
-              xlabel: str = "", ylabel: str = "", size: tuple[int, int] = (640, 420), log_x: bool = True) -> np.ndarray:
+def line_plot(
+    series: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    *,
+    title: str = "",
+    xlabel: str = "",
+    ylabel: str = "",
+    size: tuple[int, int] = (640, 420),
+    log_x: bool = True,
+) -> np.ndarray:
     """RGB uint8 line plot of ``{label: (xs, ys)}`` with axes, ticks and a legend."""
     w, h = size
     left, right, top, bottom = 70, 20, 36, 50

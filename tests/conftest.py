@@ -17,8 +17,17 @@ torch.set_num_threads(2)
 @pytest.fixture
 def tiny_datamodule():
     """32x32 scenes, a handful of images per split."""
-    return synthetic_datamodule(avoid=["person"], size=32, num_train=16, num_val=4, num_test=4, batch_size=4,
-                                clutter=3, objects=(1, 2), scale=(0.4, 0.6))
+    return synthetic_datamodule(
+        avoid=["person"],
+        size=32,
+        num_train=16,
+        num_val=4,
+        num_test=4,
+        batch_size=4,
+        clutter=3,
+        objects=(1, 2),
+        scale=(0.4, 0.6),
+    )
 
 
 def compose_config(overrides: list[str], output_dir: str):
@@ -28,8 +37,18 @@ def compose_config(overrides: list[str], output_dir: str):
 
 
 TINY_TRAIN = [
-    "trainer.max_steps=4", "trainer.val_check_interval=2", "trainer.limit_val_batches=1",
-    "trainer.enable_progress_bar=false", "trainer.accelerator=cpu", "trainer.precision=32",
-    "data.size=32", "data.num_train=16", "data.num_val=4", "data.num_test=4", "data.batch_size=4",
-    "data.clutter=3", "metrics.ks=[4,8]", "metrics.k=8",
+    "trainer.max_steps=4",
+    "trainer.val_check_interval=2",
+    "trainer.limit_val_batches=1",
+    "trainer.enable_progress_bar=false",
+    "trainer.accelerator=cpu",
+    "trainer.precision=32",
+    "data.size=32",
+    "data.num_train=16",
+    "data.num_val=4",
+    "data.num_test=4",
+    "data.batch_size=4",
+    "data.clutter=3",
+    "metrics.ks=[4,8]",
+    "metrics.k=8",
 ]

@@ -76,8 +76,17 @@ def test_demo_cli_runs_end_to_end_outside_the_repo(tmp_path):
 @pytest.mark.slow
 def test_multirun_sweeps_two_values(tmp_path):
     sweep = tmp_path / "sweep"
-    res = run_cli(["-m", "+recipe=demo", *TINY_TRAIN, "trainer.max_steps=2", "data.avoid=[person],[car]",
-                   f"hydra.sweep.dir={sweep}"], cwd=tmp_path)
+    res = run_cli(
+        [
+            "-m",
+            "+recipe=demo",
+            *TINY_TRAIN,
+            "trainer.max_steps=2",
+            "data.avoid=[person],[car]",
+            f"hydra.sweep.dir={sweep}",
+        ],
+        cwd=tmp_path,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     avoids = sorted(json.loads((sweep / str(i) / "summary.json").read_text())["avoid"][0] for i in (0, 1))
     assert avoids == ["car", "person"]
@@ -85,10 +94,29 @@ def test_multirun_sweeps_two_values(tmp_path):
 
 @pytest.mark.slow
 def test_wheel_ships_configs_and_recipes(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
-                          str(tmp_path), str(ROOT)], capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(ROOT),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     names = zipfile.ZipFile(next(tmp_path.glob("semavoid-*.whl"))).namelist()
-    for needed in ("semavoid/conf/config.yaml", "semavoid/conf/recipe/demo.yaml", "semavoid/conf/__init__.py",
-                   "semavoid/assets/demo_teacher.pt"):
+    for needed in (
+        "semavoid/conf/config.yaml",
+        "semavoid/conf/recipe/demo.yaml",
+        "semavoid/conf/__init__.py",
+        "semavoid/assets/demo_teacher.pt",
+    ):
         assert needed in names, needed

@@ -9,8 +9,11 @@ from semavoid.detectors.io import hub_cache_dir
 from semavoid.errors import ConfigError, DataError, MissingResourceError
 
 
-@pytest.mark.parametrize("spec", [{"name": "classical", "response": r} for r in ("hessian", "harris", "gftt", "dog")]
-                         + [{"name": "tiny_cnn", "width": 4}, {"_target_": "semavoid.detectors.TinyCNN", "width": 4}])
+@pytest.mark.parametrize(
+    "spec",
+    [{"name": "classical", "response": r} for r in ("hessian", "harris", "gftt", "dog")]
+    + [{"name": "tiny_cnn", "width": 4}, {"_target_": "semavoid.detectors.TinyCNN", "width": 4}],
+)
 def test_logits_at_input_resolution_for_odd_sizes(spec):
     det = build_detector(spec)
     out = det(torch.rand(2, 3, 37, 29))

@@ -62,8 +62,9 @@ def test_all_masked_image_is_excluded_and_counted():
 
 def test_all_images_excluded_gives_zero_with_grad_graph():
     s = torch.randn(2, 1, 4, 4, requires_grad=True)
-    loss, excluded = masked_distillation_kl(torch.randn(2, 1, 4, 4), s, torch.ones(2, 4, 4, dtype=torch.bool),
-                                            return_excluded=True)
+    loss, excluded = masked_distillation_kl(
+        torch.randn(2, 1, 4, 4), s, torch.ones(2, 4, 4, dtype=torch.bool), return_excluded=True
+    )
     assert loss.item() == 0.0 and excluded.item() == 2 and loss.requires_grad
     loss.backward()
     assert torch.equal(s.grad, torch.zeros_like(s))

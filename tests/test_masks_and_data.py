@@ -13,7 +13,7 @@ def test_scenes_are_deterministic_and_splits_differ():
     b, lb = render_scene((0, 0, 5))
     c, _ = render_scene((0, 1, 5))
     assert np.array_equal(a, b) and np.array_equal(la, lb) and not np.array_equal(a, c)
-    assert a.shape == (128, 128, 3) and a.dtype == np.float32 and 0 <= a.min() and a.max() <= 1
+    assert a.shape == (128, 128, 3) and a.dtype == np.float32 and a.min() >= 0 and a.max() <= 1
 
 
 def test_both_classes_appear_with_exact_labels():
@@ -70,3 +70,13 @@ def test_datamodule_batches_follow_the_contract():
     v2 = next(iter(dm.val_dataloader()))["image"]
     assert torch.equal(v1, v2)  # validation batches are the same at every validation
     assert set(CLASSES) == {"person", "car"}
+
+
+def test_batch_dilation_on_device_matches_the_mask_source_dilation():
+    from semavoid.distill.module import dilate_batch_mask
+
+    m = np.zeros((2, 15, 15), bool)
+    m[0, 7, 7] = True
+    m[1, 2:5, 9:13] = True
+    got = dilate_batch_mask(torch.from_numpy(m), 3).numpy()
+    assert all(np.array_equal(got[i], dilate_mask(m[i], 3)) for i in range(2))

@@ -13,9 +13,18 @@ def tiny(width=4):
 
 
 def trainer(tmp_path, **kw):
-    args = dict(max_steps=4, val_check_interval=2, limit_val_batches=1, check_val_every_n_epoch=None,
-                accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False,
-                num_sanity_val_steps=0, default_root_dir=str(tmp_path))
+    args = dict(
+        max_steps=4,
+        val_check_interval=2,
+        limit_val_batches=1,
+        check_val_every_n_epoch=None,
+        accelerator="cpu",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        num_sanity_val_steps=0,
+        default_root_dir=str(tmp_path),
+    )
     args.update(kw)
     return L.Trainer(**args)
 
@@ -71,8 +80,9 @@ def test_checkpoint_leaves_out_the_teacher_and_restores_it(tmp_path, tiny_datamo
 
 def test_plateau_counts_validations_in_lightning(tmp_path, tiny_datamodule):
     # threshold 0.99: nothing after the first validation counts as an improvement.
-    m = DistillationModule(tiny(), tiny(), optim={"warmup_steps": 0, "lr": 1e-3, "plateau_patience": 2,
-                                                  "plateau_threshold": 0.99})
+    m = DistillationModule(
+        tiny(), tiny(), optim={"warmup_steps": 0, "lr": 1e-3, "plateau_patience": 2, "plateau_threshold": 0.99}
+    )
     t = trainer(tmp_path, max_steps=12)
     t.fit(m, datamodule=tiny_datamodule)
     sched = t.lr_scheduler_configs[0].scheduler

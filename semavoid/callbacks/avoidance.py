@@ -26,8 +26,7 @@ class AvoidanceRate(L.Callback):
         radius: pixels for ``kept@k``.
     """
 
-    def __init__(self, ks: Sequence[int] = (16, 32, 64, 128, 256), nms: int = 5, border: int = 0,
-                 radius: float = 2.0):
+    def __init__(self, ks: Sequence[int] = (16, 32, 64, 128, 256), nms: int = 5, border: int = 0, radius: float = 2.0):
         self.ks, self.nms, self.border, self.radius = [int(k) for k in ks], int(nms), int(border), float(radius)
         self.teacher_logged = False
         self.acc = AvoidanceAccumulator()
@@ -36,11 +35,24 @@ class AvoidanceRate(L.Callback):
     def on_validation_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         self.acc = AvoidanceAccumulator()
 
-    def on_validation_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
-                                batch_idx: int, dataloader_idx: int = 0) -> None:
-        stats = avoidance_batch_stats(outputs["student_logits"], outputs["mask"], self.ks,
-                                      teacher_logits=outputs["teacher_logits"], nms=self.nms, border=self.border,
-                                      radius=self.radius)
+    def on_validation_batch_end(
+        self,
+        trainer: L.Trainer,
+        pl_module: L.LightningModule,
+        outputs: Any,
+        batch: Any,
+        batch_idx: int,
+        dataloader_idx: int = 0,
+    ) -> None:
+        stats = avoidance_batch_stats(
+            outputs["student_logits"],
+            outputs["mask"],
+            self.ks,
+            teacher_logits=outputs["teacher_logits"],
+            nms=self.nms,
+            border=self.border,
+            radius=self.radius,
+        )
         if self.teacher_logged:
             stats = {k: v for k, v in stats.items() if not k.startswith("teacher_")}
         self.acc.update(stats)
@@ -53,7 +65,9 @@ class AvoidanceRate(L.Callback):
         means = {k: float(s / c) if c > 0 else float("nan") for k, s, c in zip(keys, sums[0], sums[1])}
         for k, v in means.items():
             if "_count@" not in k:
-                pl_module.log(f"val/{k}", torch.tensor(v), prog_bar=k == f"student_on_mask@{self.ks[len(self.ks) // 2]}")
+                pl_module.log(
+                    f"val/{k}", torch.tensor(v), prog_bar=k == f"student_on_mask@{self.ks[len(self.ks) // 2]}"
+                )
         self.last.update(means)
         if not trainer.sanity_checking:
             self.teacher_logged = True

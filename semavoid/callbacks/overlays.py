@@ -16,14 +16,26 @@ from ..viz import draw_keypoints, overlay_grid
 __all__ = ["KeypointOverlays", "render_overlays"]
 
 
-def render_overlays(images: Tensor, mask: Tensor, teacher_logits: Tensor, student_logits: Tensor, k: int,
-                    nms: int = 5, max_images: int = 4) -> np.ndarray:
+def render_overlays(
+    images: Tensor,
+    mask: Tensor,
+    teacher_logits: Tensor,
+    student_logits: Tensor,
+    k: int,
+    nms: int = 5,
+    max_images: int = 4,
+) -> np.ndarray:
     """RGB uint8 figure: one row per image, columns teacher | student, top-``k`` keypoints, mask tinted red."""
     n = min(max_images, images.shape[0])
     t_kp, _ = select_keypoints(teacher_logits[:n], k, nms=nms)
     s_kp, _ = select_keypoints(student_logits[:n], k, nms=nms)
-    rows = [[draw_keypoints(images[i], t_kp[i], mask[i], colour=(255, 255, 0)),
-             draw_keypoints(images[i], s_kp[i], mask[i], colour=(0, 255, 255))] for i in range(n)]
+    rows = [
+        [
+            draw_keypoints(images[i], t_kp[i], mask[i], colour=(255, 255, 0)),
+            draw_keypoints(images[i], s_kp[i], mask[i], colour=(0, 255, 255)),
+        ]
+        for i in range(n)
+    ]
     return overlay_grid(rows, titles=[f"teacher top-{k}", f"student top-{k}"])
 
 
@@ -40,16 +52,30 @@ class KeypointOverlays(L.Callback):
     """
 
     def __init__(self, k: int = 64, nms: int = 5, max_images: int = 4, every_n_validations: int = 5):
-        self.k, self.nms, self.max_images, self.every = int(k), int(nms), int(max_images), max(1, int(every_n_validations))
+        self.k, self.nms, self.max_images, self.every = (
+            int(k),
+            int(nms),
+            int(max_images),
+            max(1, int(every_n_validations)),
+        )
         self.num_validations = 0
         self.last_path: Path | None = None
         self._first: dict[str, Tensor] | None = None
 
-    def on_validation_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
-                                batch_idx: int, dataloader_idx: int = 0) -> None:
+    def on_validation_batch_end(
+        self,
+        trainer: L.Trainer,
+        pl_module: L.LightningModule,
+        outputs: Any,
+        batch: Any,
+        batch_idx: int,
+        dataloader_idx: int = 0,
+    ) -> None:
         if batch_idx == 0:
-            self._first = {"image": batch["image"].detach().cpu(), **{k: outputs[k].detach().cpu() for k in
-                                                                        ("mask", "teacher_logits", "student_logits")}}
+            self._first = {
+                "image": batch["image"].detach().cpu(),
+                **{k: outputs[k].detach().cpu() for k in ("mask", "teacher_logits", "student_logits")},
+            }
 
     def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if trainer.sanity_checking or self._first is None or not trainer.is_global_zero:
@@ -58,8 +84,9 @@ class KeypointOverlays(L.Callback):
         if (self.num_validations - 1) % self.every:
             return
         f = self._first
-        fig = render_overlays(f["image"], f["mask"], f["teacher_logits"], f["student_logits"], self.k, self.nms,
-                              self.max_images)
+        fig = render_overlays(
+            f["image"], f["mask"], f["teacher_logits"], f["student_logits"], self.k, self.nms, self.max_images
+        )
         out_dir = Path(trainer.log_dir or trainer.default_root_dir) / "overlays"
         out_dir.mkdir(parents=True, exist_ok=True)
         self.last_path = out_dir / f"step_{trainer.global_step:07d}.png"

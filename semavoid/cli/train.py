@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -50,12 +51,19 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     student_cfg = section(cfg.student, StudentConfig, "student")
     student_spec = OmegaConf.to_container(cfg.student.detector, resolve=True)
     student = build_detector(student_spec, load_weights=False)  # weights come from the teacher or from scratch
-    module = DistillationModule(teacher, student, student_init=student_cfg.init, loss=cfg.loss, optim=cfg.optim,
-                                student_spec=student_spec)
+    module = DistillationModule(
+        teacher, student, student_init=student_cfg.init, loss=cfg.loss, optim=cfg.optim, student_spec=student_spec
+    )
     callbacks = [_instantiate(c) for c in (cfg.callbacks or {}).values() if c is not None]
     logger = _instantiate(cfg.logger) if cfg.get("logger") else False
-    trainer = L.Trainer(**OmegaConf.to_container(cfg.trainer, resolve=True), callbacks=callbacks, logger=logger,
-                        default_root_dir=str(out_dir))
+    trainer = L.Trainer(
+        **OmegaConf.to_container(cfg.trainer, resolve=True),
+        callbacks=callbacks,
+        logger=logger,
+        default_root_dir=str(out_dir),
+    )
+    # The frozen teacher is in eval mode on purpose; Lightning's warning about it is noise here.
+    warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode.*")
     trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
 
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
@@ -68,9 +76,18 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         torch.save(weights_module(module.student).state_dict(), out_dir / "student.pt")
     metrics = section(cfg.metrics, MetricsConfig, "metrics")
     summary = write_summary(
-        out_dir, module.teacher, module.student, datamodule.test_dataloader(), avoid=list(datamodule.avoid),
-        ks=metrics.ks, k=metrics.k, nms=metrics.nms, border=metrics.border, radius=metrics.kept_radius,
-        max_batches=cfg.summary.max_batches, extra={"global_step": int(trainer.global_step), "seed": int(cfg.seed)},
+        out_dir,
+        module.teacher,
+        module.student,
+        datamodule.test_dataloader(),
+        avoid=list(datamodule.avoid),
+        ks=metrics.ks,
+        k=metrics.k,
+        nms=metrics.nms,
+        border=metrics.border,
+        radius=metrics.kept_radius,
+        max_batches=cfg.summary.max_batches,
+        extra={"global_step": int(trainer.global_step), "seed": int(cfg.seed)},
     )
     print(format_summary(summary))
     print(f"wrote {out_dir / 'summary.json'}, avoidance_curve.png, overlays.png")

@@ -31,8 +31,16 @@ class SemanticDataModule(L.LightningDataModule):
         avoid: the avoided class names (recorded for summaries).
     """
 
-    def __init__(self, train: Dataset, val: Dataset, test: Dataset | None, batch_size: int, num_workers: int = 0,
-                 seed: int = 0, avoid: Sequence[str] = ()):
+    def __init__(
+        self,
+        train: Dataset,
+        val: Dataset,
+        test: Dataset | None,
+        batch_size: int,
+        num_workers: int = 0,
+        seed: int = 0,
+        avoid: Sequence[str] = (),
+    ):
         super().__init__()
         if batch_size < 1:
             raise ConfigError(f"data.batch_size must be >= 1, got {batch_size}")
@@ -42,8 +50,15 @@ class SemanticDataModule(L.LightningDataModule):
 
     def _loader(self, ds: Dataset, shuffle: bool) -> DataLoader:
         gen = torch.Generator().manual_seed(self.seed) if shuffle else None
-        return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, drop_last=shuffle, generator=gen,
-                          num_workers=self.num_workers, persistent_workers=self.num_workers > 0)
+        return DataLoader(
+            ds,
+            batch_size=self.batch_size,
+            shuffle=shuffle,
+            drop_last=shuffle,
+            generator=gen,
+            num_workers=self.num_workers,
+            persistent_workers=self.num_workers > 0,
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader(self.train_set, shuffle=True)
@@ -82,8 +97,16 @@ def synthetic_datamodule(
         clutter, objects, scale, classes: see :class:`~semavoid.data.synthetic.SceneConfig`.
     """
     masks = SyntheticMaskSource(list(avoid), dilate=dilate)
-    scene = SceneConfig(height=size, width=size, clutter=clutter, objects=(int(objects[0]), int(objects[1])),
-                        classes=tuple(classes), scale=(float(scale[0]), float(scale[1])))
-    sets = {s: SyntheticScenes(s, n, seed, masks, scene) for s, n in
-            (("train", num_train), ("val", num_val), ("test", num_test))}
+    scene = SceneConfig(
+        height=size,
+        width=size,
+        clutter=clutter,
+        objects=(int(objects[0]), int(objects[1])),
+        classes=tuple(classes),
+        scale=(float(scale[0]), float(scale[1])),
+    )
+    sets = {
+        s: SyntheticScenes(s, n, seed, masks, scene)
+        for s, n in (("train", num_train), ("val", num_val), ("test", num_test))
+    }
     return SemanticDataModule(sets["train"], sets["val"], sets["test"], batch_size, num_workers, seed, masks.avoid)

@@ -2,7 +2,7 @@
 
 A scene is a corner-rich background (flat colour plus textured rectangles and line clutter in muted colours)
 with foreground objects pasted on top: ``person``-like silhouettes (head, torso, arms, legs; saturated clothing
-colours with a dotted/striped texture) and ``car``-like shapes (body, cabin, windows, dark wheels). The objects'
+colours with a dotted or checked texture) and ``car``-like shapes (body, cabin, windows, dark wheels). The objects'
 textures attract a corner detector's keypoints, and their colours and shapes differ from the clutter, so a small CNN
 can learn to recognise them. Labels are exact by construction: 0 = background, i = ``CLASSES[i-1]``.
 """
@@ -17,7 +17,7 @@ import numpy as np
 __all__ = ["CLASSES", "SceneConfig", "render_scene"]
 
 CLASSES: tuple[str, ...] = ("person", "car")
-OBJ_CONTRAST = (0.18, 0.35)
+OBJ_CONTRAST = (0.22, 0.4)
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ def _texture(
         angle = rng.uniform(0, np.pi)
         pat = ((np.cos(angle) * xx + np.sin(angle) * yy) // period % 2).astype(np.float32)
     elif kind == "dots":
-        pat = (((yy % period) - period / 2) ** 2 + ((xx % period) - period / 2) ** 2 < (period / 3.0) ** 2)
+        pat = ((yy % period) - period / 2) ** 2 + ((xx % period) - period / 2) ** 2 < (period / 3.0) ** 2
         pat = pat.astype(np.float32)
     else:  # blotchy noise, upsampled
         small = rng.random((max(h // period, 2), max(w // period, 2))).astype(np.float32)
@@ -104,8 +104,15 @@ def _car_mask(h: int, w: int, cx: int, cy: int, size: int) -> tuple[np.ndarray, 
     length, height = size, int(0.28 * size)
     x0, y0 = cx - length // 2, cy - height // 4
     cv2.rectangle(body, (x0, y0), (x0 + length, y0 + height), 1, -1)
-    cabin = np.array([[x0 + length // 5, y0], [x0 + length // 3, y0 - height * 2 // 3],
-                      [x0 + length * 3 // 4, y0 - height * 2 // 3], [x0 + length * 9 // 10, y0]], np.int32)
+    cabin = np.array(
+        [
+            [x0 + length // 5, y0],
+            [x0 + length // 3, y0 - height * 2 // 3],
+            [x0 + length * 3 // 4, y0 - height * 2 // 3],
+            [x0 + length * 9 // 10, y0],
+        ],
+        np.int32,
+    )
     cv2.fillPoly(body, [cabin], 1)
     inner = (cabin * np.array([1, 1]) + np.array([[3, -1], [2, 3], [-2, 3], [-3, -1]])).astype(np.int32)
     cv2.fillPoly(windows, [inner], 1)
@@ -134,7 +141,10 @@ def render_scene(seed: int | tuple[int, ...], cfg: SceneConfig = SceneConfig()) 
     labels = np.zeros((h, w), np.uint8)
     kinds = ("checker", "stripes", "noise")
     for _ in range(cfg.clutter):
-        rh, rw = (int(rng.integers(max(h // 10, 4), max(h // 3, 6))), int(rng.integers(max(w // 10, 4), max(w // 3, 6))))
+        rh, rw = (
+            int(rng.integers(max(h // 10, 4), max(h // 3, 6))),
+            int(rng.integers(max(w // 10, 4), max(w // 3, 6))),
+        )
         y, x = int(rng.integers(0, h - rh + 1)), int(rng.integers(0, w - rw + 1))
         img[y : y + rh, x : x + rw] = _texture(rng, rh, rw, _muted(rng), kinds[rng.integers(len(kinds))], (0.3, 0.6))
     for _ in range(int(rng.integers(3, 7))):  # thin lines: edges without class meaning
@@ -150,7 +160,7 @@ def render_scene(seed: int | tuple[int, ...], cfg: SceneConfig = SceneConfig()) 
         label = CLASSES.index(cls) + 1
         if cls == "person":
             m = _person_mask(h, w, cx, cy, size)
-            tex = _texture(rng, h, w, _clothing(rng), ("dots", "stripes")[int(rng.integers(2))], OBJ_CONTRAST)
+            tex = _texture(rng, h, w, _clothing(rng), ("dots", "checker")[int(rng.integers(2))], OBJ_CONTRAST)
             img[m] = tex[m]
         else:
             m, windows, wheels = _car_mask(h, w, cx, cy, size)

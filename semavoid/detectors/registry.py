@@ -64,9 +64,7 @@ def build_detector(spec: Mapping[str, Any], *, load_weights: bool = True) -> Det
         allowed = [p for p in params if p != "self"]
         unknown = sorted(set(kwargs) - set(allowed))
         if unknown:
-            raise ConfigError(
-                f"{cls.__name__} got unknown option(s) {unknown}; valid options: {allowed + ['weights']}"
-            )
+            raise ConfigError(f"{cls.__name__} got unknown option(s) {unknown}; valid options: {allowed + ['weights']}")
     det = cls(**kwargs)
     if weights is not None and load_weights:
         load_detector_weights(det, str(weights))

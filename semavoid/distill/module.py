@@ -29,16 +29,21 @@ def init_student_from_teacher(student: Detector, teacher: Detector) -> None:
     t_state, s_state = teacher.state_dict(), student.state_dict()
     mismatch = [k for k in t_state if k not in s_state or s_state[k].shape != t_state[k].shape]
     if mismatch or set(s_state) - set(t_state):
-        raise ConfigError(f"student.init=teacher: teacher and student differ in shape at {mismatch[:3]} "
-                          "(same detector class, different options?)")
+        raise ConfigError(
+            f"student.init=teacher: teacher and student differ in shape at {mismatch[:3]} "
+            "(same detector class, different options?)"
+        )
     student.load_state_dict(t_state)
 
 
 def dilate_batch_mask(mask: Tensor, pixels: int) -> Tensor:
-    """Grow a bool ``(B,H,W)`` mask by ``pixels`` (square window) on the device."""
+    """Grow a bool ``(B,H,W)`` mask by a Euclidean disc of radius ``pixels`` on the device (as
+    :func:`semavoid.masks.dilate_mask` does on one image)."""
     if pixels <= 0:
         return mask
-    return F.max_pool2d(mask[:, None].float(), 2 * pixels + 1, stride=1, padding=pixels)[:, 0] > 0
+    r = torch.arange(-pixels, pixels + 1, device=mask.device)
+    disc = ((r[:, None] ** 2 + r[None, :] ** 2) <= pixels**2).float()[None, None]
+    return F.conv2d(mask[:, None].float(), disc, padding=pixels)[:, 0] > 0
 
 
 class DistillationModule(L.LightningModule):
@@ -58,9 +63,17 @@ class DistillationModule(L.LightningModule):
         student_spec: the student's detector config, stored in the checkpoint so it can be rebuilt.
     """
 
-    def __init__(self, teacher: Detector, student: Detector, *, student_init: str = "teacher",
-                 loss: LossConfig | dict | None = None, optim: OptimConfig | dict | None = None,
-                 save_teacher: bool = False, student_spec: dict | None = None):
+    def __init__(
+        self,
+        teacher: Detector,
+        student: Detector,
+        *,
+        student_init: str = "teacher",
+        loss: LossConfig | dict | None = None,
+        optim: OptimConfig | dict | None = None,
+        save_teacher: bool = False,
+        student_spec: dict | None = None,
+    ):
         super().__init__()
         if student_init not in ("teacher", "scratch"):
             raise ConfigError(f"student_init must be 'teacher' or 'scratch', got {student_init!r}")
@@ -68,9 +81,15 @@ class DistillationModule(L.LightningModule):
         self.optim_cfg = optim if isinstance(optim, OptimConfig) else section(optim, OptimConfig, "optim")
         if self.loss_cfg.mass_form not in ("linear", "log") or self.loss_cfg.mass_floor <= 0:
             raise ConfigError(f"loss.mass_form must be linear or log and mass_floor > 0, got {self.loss_cfg}")
-        self.save_hyperparameters({"student_init": student_init, "loss": asdict(self.loss_cfg),
-                                   "optim": asdict(self.optim_cfg), "save_teacher": save_teacher,
-                                   "student_spec": student_spec})
+        self.save_hyperparameters(
+            {
+                "student_init": student_init,
+                "loss": asdict(self.loss_cfg),
+                "optim": asdict(self.optim_cfg),
+                "save_teacher": save_teacher,
+                "student_spec": student_spec,
+            }
+        )
         self.teacher = teacher.requires_grad_(False).eval()
         self.student = student
         if student_init == "teacher":
@@ -146,13 +165,22 @@ class DistillationModule(L.LightningModule):
     def configure_optimizers(self) -> dict[str, Any]:
         o = self.optim_cfg
         opt = torch.optim.AdamW(self.student.parameters(), lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
-        sched = WarmupPlateau(opt, warmup_steps=o.warmup_steps, start_lr=o.warmup_start_lr, factor=o.plateau_factor,
-                              patience=o.plateau_patience, threshold=o.plateau_threshold, min_lr=o.min_lr)
+        sched = WarmupPlateau(
+            opt,
+            warmup_steps=o.warmup_steps,
+            start_lr=o.warmup_start_lr,
+            factor=o.plateau_factor,
+            patience=o.plateau_patience,
+            threshold=o.plateau_threshold,
+            min_lr=o.min_lr,
+        )
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step", "frequency": 1}}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         if not self.save_teacher:
-            checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items() if not k.startswith("teacher.")}
+            checkpoint["state_dict"] = {
+                k: v for k, v in checkpoint["state_dict"].items() if not k.startswith("teacher.")
+            }
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         state = checkpoint["state_dict"]

@@ -31,8 +31,16 @@ class WarmupPlateau(LRScheduler):
         min_lr: the lr never goes below this.
     """
 
-    def __init__(self, optimizer: Optimizer, warmup_steps: int = 500, start_lr: float = 1e-9, factor: float = 0.5,
-                 patience: int = 30, threshold: float = 1e-4, min_lr: float = 0.0):
+    def __init__(
+        self,
+        optimizer: Optimizer,
+        warmup_steps: int = 500,
+        start_lr: float = 1e-9,
+        factor: float = 0.5,
+        patience: int = 30,
+        threshold: float = 1e-4,
+        min_lr: float = 0.0,
+    ):
         if not 0 < factor < 1:
             raise ValueError(f"factor must be in (0, 1), got {factor}")
         if patience < 1:

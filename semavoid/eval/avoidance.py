@@ -66,8 +66,11 @@ class AvoidanceAccumulator:
 
     def as_tensor(self, keys: Sequence[str], device: torch.device | str = "cpu") -> Tensor:
         """``(2, len(keys))`` float64 of sums and counts, e.g. for an all-reduce."""
-        return torch.tensor([[self.sums.get(k, 0.0) for k in keys], [float(self.counts.get(k, 0)) for k in keys]],
-                            dtype=torch.float64, device=device)
+        return torch.tensor(
+            [[self.sums.get(k, 0.0) for k in keys], [float(self.counts.get(k, 0)) for k in keys]],
+            dtype=torch.float64,
+            device=device,
+        )
 
     def means(self) -> dict[str, float]:
         """Mean of every key over the images where it was defined (NaN if none)."""
@@ -94,6 +97,7 @@ def evaluate_avoidance(
             break
         images, mask = batch["image"].to(device), batch["mask"].to(device)
         t = teacher(images) if teacher is not None else None
-        acc.update(avoidance_batch_stats(student(images), mask, ks, teacher_logits=t, nms=nms, border=border,
-                                         radius=radius))
+        acc.update(
+            avoidance_batch_stats(student(images), mask, ks, teacher_logits=t, nms=nms, border=border, radius=radius)
+        )
     return acc.means()

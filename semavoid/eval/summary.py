@@ -23,10 +23,22 @@ def _clean(v: float) -> float | None:
     return None if not math.isfinite(v) else round(float(v), 6)
 
 
-def write_summary(out_dir: str | Path, teacher: Detector, student: Detector, batches: Iterable[dict], *,
-                  avoid: Sequence[str], ks: Sequence[int], k: int, nms: int = 5, border: int = 0,
-                  radius: float = 2.0, device: str | torch.device = "cpu", max_batches: int | None = None,
-                  extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def write_summary(
+    out_dir: str | Path,
+    teacher: Detector,
+    student: Detector,
+    batches: Iterable[dict],
+    *,
+    avoid: Sequence[str],
+    ks: Sequence[int],
+    k: int,
+    nms: int = 5,
+    border: int = 0,
+    radius: float = 2.0,
+    device: str | torch.device = "cpu",
+    max_batches: int | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Measure teacher and student on held-out batches and write the three summary files into ``out_dir``.
 
     ``summary.json`` holds ``k``, ``teacher_on_mask``, ``student_on_mask``, ``kept_unmasked`` and ``reduction``
@@ -40,8 +52,9 @@ def write_summary(out_dir: str | Path, teacher: Detector, student: Detector, bat
     ks = sorted({int(x) for x in ks} | {int(k)})
     teacher, student = teacher.eval().to(device), student.eval().to(device)
     batches = list(b for i, b in enumerate(batches) if max_batches is None or i < max_batches)
-    stats = evaluate_avoidance(student, batches, ks, teacher=teacher, nms=nms, border=border, radius=radius,
-                               device=device)
+    stats = evaluate_avoidance(
+        student, batches, ks, teacher=teacher, nms=nms, border=border, radius=radius, device=device
+    )
     t_on, s_on = stats[f"teacher_on_mask@{k}"], stats[f"student_on_mask@{k}"]
     summary: dict[str, Any] = {
         "k": int(k),
@@ -53,16 +66,23 @@ def write_summary(out_dir: str | Path, teacher: Detector, student: Detector, bat
         "num_images": sum(int(b["image"].shape[0]) for b in batches),
         "nms": int(nms),
         "kept_radius": float(radius),
-        "curve": {f"{name}@{kk}": _clean(stats[f"{name}@{kk}"]) for kk in ks
-                  for name in ("teacher_on_mask", "student_on_mask", "kept")},
+        "curve": {
+            f"{name}@{kk}": _clean(stats[f"{name}@{kk}"])
+            for kk in ks
+            for name in ("teacher_on_mask", "student_on_mask", "kept")
+        },
         **(extra or {}),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     curve = line_plot(
-        {"teacher": (ks, [100 * stats[f"teacher_on_mask@{kk}"] for kk in ks]),
-         "student": (ks, [100 * stats[f"student_on_mask@{kk}"] for kk in ks])},
+        {
+            "teacher": (ks, [100 * stats[f"teacher_on_mask@{kk}"] for kk in ks]),
+            "student": (ks, [100 * stats[f"student_on_mask@{kk}"] for kk in ks]),
+        },
         title=f"keypoints on {'+'.join(avoid) or 'mask'} (held-out, {summary['num_images']} images)",
-        xlabel="keypoints per image (k)", ylabel="% on mask")
+        xlabel="keypoints per image (k)",
+        ylabel="% on mask",
+    )
     cv2.imwrite(str(out / "avoidance_curve.png"), curve[..., ::-1])
     with torch.no_grad():
         first = batches[0]
@@ -74,13 +94,16 @@ def write_summary(out_dir: str | Path, teacher: Detector, student: Detector, bat
 
 def format_summary(summary: dict[str, Any]) -> str:
     """One readable block of the headline figures."""
+
     def pct(v: float | None) -> str:
         return "n/a" if v is None else f"{100 * v:.1f}%"
 
     red = summary.get("reduction")
-    return (f"held-out summary ({summary['num_images']} images, avoid={summary['avoid']}, k={summary['k']}):\n"
-            f"  teacher on mask : {pct(summary['teacher_on_mask'])}\n"
-            f"  student on mask : {pct(summary['student_on_mask'])}"
-            f"  (reduction {'inf' if red is None else f'{red:.1f}x'})\n"
-            f"  kept (teacher's unmasked keypoints reproduced within {summary.get('kept_radius', 2.0):g} px): "
-            f"{pct(summary['kept_unmasked'])}")
+    return (
+        f"held-out summary ({summary['num_images']} images, avoid={summary['avoid']}, k={summary['k']}):\n"
+        f"  teacher on mask : {pct(summary['teacher_on_mask'])}\n"
+        f"  student on mask : {pct(summary['student_on_mask'])}"
+        f"  (reduction {'inf' if red is None else f'{red:.1f}x'})\n"
+        f"  kept (teacher's unmasked keypoints reproduced within {summary.get('kept_radius', 2.0):g} px): "
+        f"{pct(summary['kept_unmasked'])}"
+    )

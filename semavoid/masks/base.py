@@ -18,7 +18,8 @@ def dilate_mask(mask: np.ndarray, pixels: int) -> np.ndarray:
     """Grow a bool mask by ``pixels`` (a disc of that radius); 0 returns the mask unchanged."""
     if pixels <= 0:
         return mask
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * pixels + 1, 2 * pixels + 1))
+    yy, xx = np.mgrid[-pixels : pixels + 1, -pixels : pixels + 1]
+    k = (yy**2 + xx**2 <= pixels**2).astype(np.uint8)  # Euclidean disc: every pixel within `pixels` of the mask
     return cv2.dilate(mask.astype(np.uint8), k).astype(bool)
 
 

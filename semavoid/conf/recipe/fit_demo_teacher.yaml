@@ -13,6 +13,6 @@ optim:
   warmup_steps: 100
   plateau_patience: 5
 trainer:
-  max_steps: 3000
+  max_steps: 2000
   val_check_interval: 250
   limit_val_batches: 4
