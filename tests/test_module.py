@@ -122,3 +122,21 @@ def test_all_masked_batches_are_counted_not_nan(tmp_path):
     t = trainer(tmp_path, max_steps=2)
     t.fit(m, datamodule=dm)
     assert m.excluded_images.item() == 8 and torch.isfinite(t.callback_metrics["train/loss"])
+
+
+def test_bf16_autocast_on_cpu_trains_with_finite_loss(tmp_path, tiny_datamodule):
+    m = DistillationModule(tiny(), tiny())
+    t = trainer(tmp_path, max_steps=2, precision="bf16-mixed")
+    t.fit(m, datamodule=tiny_datamodule)
+    assert torch.isfinite(t.callback_metrics["train/loss"]) and torch.isfinite(t.callback_metrics["val/kl"])
+
+
+def test_tensorboard_logger_receives_overlays(tmp_path, tiny_datamodule):
+    pytest.importorskip("tensorboard")
+    from lightning.pytorch.loggers import TensorBoardLogger
+
+    m = DistillationModule(tiny(), tiny())
+    cb = KeypointOverlays(k=8, nms=3, every_n_validations=1)
+    t = trainer(tmp_path, max_steps=2, logger=TensorBoardLogger(str(tmp_path), name="tb"), callbacks=[cb])
+    t.fit(m, datamodule=tiny_datamodule)
+    assert list((tmp_path / "tb").rglob("events.out.tfevents.*")) and cb.last_path.is_file()

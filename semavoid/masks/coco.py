@@ -1,0 +1,137 @@
+"""Masks from COCO instance annotations (``instances_*.json``), rasterised with pycocotools."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pycocotools import mask as mask_utils
+from pycocotools.coco import COCO
+
+from ..errors import DataError, MissingResourceError
+from .base import MaskSource
+
+__all__ = ["CocoMaskSource"]
+
+REQUIRED_KEYS = ("images", "annotations", "categories")
+WHERE_FROM = (
+    "COCO 2017 annotations come from annotations_trainval2017.zip "
+    "(http://images.cocodataset.org/annotations/annotations_trainval2017.zip, see https://cocodataset.org/#download): "
+    "use annotations/instances_train2017.json (train) and annotations/instances_val2017.json (val)"
+)
+
+
+def load_instances(path: Path) -> tuple[dict, tuple[int, int]]:
+    """The parsed instances json at ``path`` and the file's (size, mtime_ns) read just before it.
+
+    A missing file or a non-COCO file fails with a readable message.
+    """
+    if not path.is_file():
+        raise MissingResourceError(f"COCO annotation file not found: {path}. {WHERE_FROM}")
+    st = path.stat()  # before reading: an index cached from this source names the file as it was read
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path} is not a COCO instances file: not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or any(k not in data for k in REQUIRED_KEYS):
+        found = sorted(data) if isinstance(data, dict) else type(data).__name__
+        raise DataError(f"{path} is not a COCO instances file: it needs the keys {list(REQUIRED_KEYS)}, found {found}")
+    return data, (st.st_size, st.st_mtime_ns)
+
+
+class CocoMaskSource(MaskSource):
+    """The union of the avoided categories' instance masks, from a COCO instances json.
+
+    Polygons and RLE (compressed or uncompressed) are rasterised by pycocotools (``COCO.annToRLE``), so a mask is
+    exactly the union of ``COCO.annToMask`` over the image's annotations of the avoided categories.
+
+    Records are ``{"image_id": int, "height": int, "width": int, "name": file_name}`` (see :meth:`records`).
+
+    Args:
+        annotations: path of the instances json (e.g. ``annotations/instances_train2017.json``).
+        avoid: category names to avoid (``class_names`` lists them all).
+        dilate: margin in pixels.
+        include_crowd: count ``iscrowd=1`` regions as the class (a crowd of people is still people).
+    """
+
+    def __init__(
+        self,
+        annotations: str | Path,
+        avoid: Sequence[str],
+        dilate: int = 0,
+        include_crowd: bool = True,
+    ):
+        self.annotations = Path(annotations)
+        data, self.file_stamp = load_instances(self.annotations)
+        self.coco = COCO()
+        self.coco.dataset = data
+        with contextlib.redirect_stdout(io.StringIO()):  # createIndex prints progress lines for every load
+            self.coco.createIndex()
+        cats = sorted(data["categories"], key=lambda c: c["id"])
+        self._names = tuple(dict.fromkeys(str(c["name"]) for c in cats))
+        self._cat_ids: dict[str, list[int]] = {}
+        for c in cats:
+            self._cat_ids.setdefault(str(c["name"]), []).append(int(c["id"]))
+        super().__init__(avoid, dilate)  # validates avoid against class_names, so the names come first
+        self.include_crowd = bool(include_crowd)
+        self._avoid_ids = {i for a in self.avoid for i in self._cat_ids[a]}
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return self._names
+
+    def records(self) -> list[dict]:
+        """The record of every image in the json, sorted by image id."""
+        return [
+            {"image_id": int(im["id"]), "height": int(im["height"]), "width": int(im["width"]), "name": im["file_name"]}
+            for im in sorted(self.coco.dataset["images"], key=lambda im: im["id"])
+        ]
+
+    def _avoided_rles(self, image_id: int) -> list[dict]:
+        """Compressed RLEs of the avoided annotations of ``image_id`` (crowd regions only with include_crowd)."""
+        rles = []
+        for ann in self.coco.imgToAnns.get(image_id, []):
+            if ann["category_id"] not in self._avoid_ids or (ann.get("iscrowd", 0) and not self.include_crowd):
+                continue
+            try:
+                rles.append(self.coco.annToRLE(ann))
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise DataError(
+                    f"annotation {ann.get('id')} of image {image_id} in {self.annotations} has an unusable "
+                    f"segmentation ({type(exc).__name__}: {exc})"
+                ) from None
+        return rles
+
+    def _image_shape(self, image_id: int) -> tuple[int, int]:
+        if image_id not in self.coco.imgs:
+            raise DataError(f"image id {image_id} is not in {self.annotations}")
+        im = self.coco.imgs[image_id]
+        return int(im["height"]), int(im["width"])
+
+    def class_mask(self, record: Mapping[str, Any]) -> np.ndarray:
+        image_id = int(record["image_id"])
+        shape = (int(record["height"]), int(record["width"]))
+        if self._image_shape(image_id) != shape:
+            raise DataError(
+                f"record of image {image_id} is {shape}, {self.annotations} says {self._image_shape(image_id)}"
+            )
+        rles = self._avoided_rles(image_id)
+        if not rles:
+            return np.zeros(shape, bool)
+        # merging the RLEs before decoding gives the union in one decode (same pixels as OR-ing annToMask)
+        return mask_utils.decode(mask_utils.merge(rles, intersect=0)).astype(bool)
+
+    def class_fraction(self, image_id: int) -> float:
+        """Fraction of the pixels of ``image_id`` covered by the avoided classes (undilated, overlaps counted once)."""
+        h, w = self._image_shape(int(image_id))
+        rles = self._avoided_rles(int(image_id))
+        if not rles:
+            return 0.0
+        # the area of the merged RLE is computed on the run lengths, without decoding a full-size mask
+        return float(mask_utils.area(mask_utils.merge(rles, intersect=0))) / float(h * w)
