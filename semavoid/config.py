@@ -136,7 +136,7 @@ TOP_LEVEL = {
     "task_name",
     "summary",
     "export_student",
-    "recipe_name",
+    "augment",
 }
 
 
@@ -151,6 +151,7 @@ def validate_train_config(cfg: DictConfig) -> None:
     if student.init not in ("teacher", "scratch"):
         raise ConfigError(f"student.init must be 'teacher' or 'scratch', got {student.init!r}")
     check_target_kwargs("data", cfg.data)
+    check_target_kwargs("augment", {"_target_": "semavoid.data.augment.BatchAugment", **cfg.augment})
     from lightning import Trainer
 
     allowed = set(inspect.signature(Trainer.__init__).parameters) - {"self", "callbacks", "logger"}

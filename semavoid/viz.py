@@ -104,7 +104,7 @@ def line_plot(
             cv2.circle(img, p, 4, colour, -1, cv2.LINE_AA)
         cv2.line(img, (left + 10, top + 14 + 18 * i), (left + 34, top + 14 + 18 * i), colour, 2)
         cv2.putText(img, label, (left + 40, top + 18 + 18 * i), font, 0.45, black, 1, cv2.LINE_AA)
-    cv2.putText(img, title, (left, 22), font, 0.55, black, 1, cv2.LINE_AA)
+    cv2.putText(img, title, (left, 16), font, 0.55, black, 1, cv2.LINE_AA)
     cv2.putText(img, xlabel, (w // 2 - 60, h - 12), font, 0.45, black, 1, cv2.LINE_AA)
-    cv2.putText(img, ylabel, (5, top - 10), font, 0.45, black, 1, cv2.LINE_AA)
+    cv2.putText(img, ylabel, (5, top - 4), font, 0.45, black, 1, cv2.LINE_AA)
     return img

@@ -80,3 +80,20 @@ def test_batch_dilation_on_device_matches_the_mask_source_dilation():
     m[1, 2:5, 9:13] = True
     got = dilate_batch_mask(torch.from_numpy(m), 3).numpy()
     assert all(np.array_equal(got[i], dilate_mask(m[i], 3)) for i in range(2))
+
+
+def test_batch_augment_flips_image_and_mask_together():
+    from semavoid.data.augment import BatchAugment
+
+    image = torch.rand(4, 3, 8, 10)
+    mask = torch.zeros(4, 8, 10, dtype=torch.bool)
+    mask[:, :, :3] = True
+    image[:, :, :, :3] = 2.0  # mark the masked columns in the image
+    out = BatchAugment(hflip=1.0)({"image": image, "mask": mask, "name": ["a"] * 4})
+    assert out["mask"][:, :, -3:].all() and not out["mask"][:, :, :-3].any()
+    assert torch.equal(out["mask"], (out["image"] == 2.0).all(1))
+    assert not BatchAugment().active
+    jittered = BatchAugment(jitter=1.0)({"image": torch.rand(2, 3, 8, 8), "mask": mask[:2]})["image"]
+    assert jittered.min() >= 0 and jittered.max() <= 1
+    with pytest.raises(ConfigError):
+        BatchAugment(hflip=2.0)

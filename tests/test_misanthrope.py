@@ -10,6 +10,7 @@ import torch
 
 from semavoid.cli.train import train
 from semavoid.detectors import build_detector
+from semavoid.errors import ConfigError
 
 from .coco_fixture import write_tiny_coco
 from .conftest import compose_config
@@ -72,7 +73,7 @@ def test_misanthrope_recipe_trains_on_tiny_coco_and_exports_into_kornia(tmp_path
 
 def test_offline_without_coco_fails_with_one_readable_line(tmp_path):
     res = run_cli(
-        ["+recipe=misanthrope_dedode", f"hydra.run.dir={tmp_path}/run"],
+        ["+recipe=misanthrope_dedode", "trainer=default", f"hydra.run.dir={tmp_path}/run"],
         cwd=tmp_path,
         env_extra={"COCO_ROOT": str(tmp_path / "no_coco")},
     )
@@ -95,3 +96,10 @@ def test_missing_teacher_weights_fail_with_one_readable_line(tmp_path):
     )
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "dedode_detector_L.pth" in res.stderr and "known: L-C4, L-C4-v2, L-SO2, L-upright" in res.stderr
+
+
+def test_gpu_recipe_on_a_cpu_machine_says_how_to_run_on_cpu(tmp_path, monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    cfg = compose_config(["+recipe=misanthrope_dedode"], str(tmp_path))
+    with pytest.raises(ConfigError, match="trainer=default"):
+        train(cfg)

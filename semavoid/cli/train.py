@@ -16,10 +16,11 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from ..config import MetricsConfig, StudentConfig, section, validate_train_config
+from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.io import extract_state_dict, read_state_dict, weights_module
 from ..distill.module import DistillationModule
-from ..errors import SemavoidError
+from ..errors import ConfigError, SemavoidError
 from ..eval.summary import format_summary, write_summary
 
 log = logging.getLogger("semavoid")
@@ -43,6 +44,11 @@ def _instantiate(node: Any) -> Any:
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Run one training from a composed config and return the held-out summary."""
     validate_train_config(cfg)
+    if cfg.trainer.get("accelerator") in ("gpu", "cuda") and not torch.cuda.is_available():
+        raise ConfigError(
+            "this config asks for a GPU (trainer.accelerator=gpu, e.g. trainer=gpu in the Misanthrope recipes) but "
+            "none is available; on a CPU add trainer=default (fp32) or trainer=default trainer.precision=bf16-mixed"
+        )
     L.seed_everything(int(cfg.seed), workers=True)
     out_dir = Path(cfg.paths.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -52,7 +58,13 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     student_spec = OmegaConf.to_container(cfg.student.detector, resolve=True)
     student = build_detector(student_spec, load_weights=False)  # weights come from the teacher or from scratch
     module = DistillationModule(
-        teacher, student, student_init=student_cfg.init, loss=cfg.loss, optim=cfg.optim, student_spec=student_spec
+        teacher,
+        student,
+        student_init=student_cfg.init,
+        loss=cfg.loss,
+        optim=cfg.optim,
+        student_spec=student_spec,
+        augment=BatchAugment(**cfg.augment),
     )
     callbacks = [_instantiate(c) for c in (cfg.callbacks or {}).values() if c is not None]
     logger = _instantiate(cfg.logger) if cfg.get("logger") else False
@@ -64,6 +76,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     )
     # The frozen teacher is in eval mode on purpose; Lightning's warning about it is noise here.
     warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode.*")
+    warnings.filterwarnings("ignore", message=r".*overridden `on_after_batch_transfer`.*")
     trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
 
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""

@@ -27,6 +27,12 @@ metrics:
   border: 0
   kept_radius: 2.0
 
+# On-device training augmentation (kornia); all off, as in the paper.
+augment:
+  hflip: 0.0
+  vflip: 0.0
+  jitter: 0.0
+
 summary:
   max_batches: null
 

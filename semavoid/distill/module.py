@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from ..config import LossConfig, OptimConfig, section
+from ..data.augment import BatchAugment
 from ..detectors.base import Detector
 from ..errors import ConfigError
 from ..losses import mask_probability_mass, masked_kl_per_image
@@ -60,6 +61,7 @@ class DistillationModule(L.LightningModule):
         loss: :class:`~semavoid.config.LossConfig` or a mapping.
         optim: :class:`~semavoid.config.OptimConfig` or a mapping.
         save_teacher: keep the teacher's weights in checkpoints.
+        augment: optional on-device augmentation of training batches (flips, colour jitter).
         student_spec: the student's detector config, stored in the checkpoint so it can be rebuilt.
     """
 
@@ -73,6 +75,7 @@ class DistillationModule(L.LightningModule):
         optim: OptimConfig | dict | None = None,
         save_teacher: bool = False,
         student_spec: dict | None = None,
+        augment: BatchAugment | None = None,
     ):
         super().__init__()
         if student_init not in ("teacher", "scratch"):
@@ -95,6 +98,7 @@ class DistillationModule(L.LightningModule):
         if student_init == "teacher":
             init_student_from_teacher(student, teacher)
         self.save_teacher = save_teacher
+        self.augment = augment if augment is not None and augment.active else None
         self.register_buffer("excluded_images", torch.zeros((), dtype=torch.long))
         self.register_buffer("nonfinite_images", torch.zeros((), dtype=torch.long))
         self._val_sum = torch.zeros(2, dtype=torch.float64)
@@ -112,6 +116,12 @@ class DistillationModule(L.LightningModule):
     def teacher_logits(self, images: Tensor) -> Tensor:
         """Teacher logits ``(B,1,H,W)``, without gradients."""
         return self.teacher(images)
+
+    def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
+        # on the device, so a GPU augments the batch rather than the loader workers
+        if self.augment is not None and self.trainer is not None and self.trainer.training:
+            return self.augment(batch)
+        return batch
 
     def _loss(self, batch: dict) -> tuple[Tensor, dict[str, Tensor]]:
         images, mask = batch["image"], batch["mask"]
