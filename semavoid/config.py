@@ -137,6 +137,7 @@ TOP_LEVEL = {
     "summary",
     "export_student",
     "augment",
+    "save_teacher",
 }
 
 

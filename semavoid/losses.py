@@ -12,7 +12,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-__all__ = ["MaskedKL", "masked_distillation_kl", "masked_kl_per_image", "mask_probability_mass"]
+__all__ = ["MaskedKL", "masked_distillation_kl", "masked_kl_per_image", "mean_over_valid", "mask_probability_mass"]
 
 
 class MaskedKL(NamedTuple):
@@ -73,18 +73,24 @@ def masked_kl_per_image(teacher_logits: Tensor, student_logits: Tensor, mask: Te
         )
     m = _flatten_mask(mask, t)
 
-    # -inf teacher logits are legitimate "no mass" pixels; NaN and +inf are not and disqualify the image.
-    nonfinite = (torch.isnan(t) | (t == float("inf"))).any(dim=1)
-    excluded = m | torch.isneginf(t)
-    t = t.masked_fill(excluded | nonfinite[:, None], float("-inf"))
-    log_z = torch.logsumexp(t, dim=1, keepdim=True)
-    valid = torch.isfinite(log_z[:, 0]) & ~nonfinite
-
-    # where() before the product: 0 * (-inf) must never be formed, neither in forward nor backward.
-    log_pt = torch.where(excluded | ~valid[:, None], torch.zeros_like(t), t - log_z)
-    pt = torch.where(excluded | ~valid[:, None], torch.zeros_like(t), log_pt.exp())
+    # Softmax over the unmasked pixels (masked ones at -inf) equals the paper's zero-and-renormalise. The fused
+    # softmax kernels are faster than log-sum-exp built from separate ops and just as stable.
+    pt = torch.softmax(t.masked_fill(m, float("-inf")), dim=1)  # exactly 0 on masked pixels
+    # A row without target (all masked / all -inf) or with NaN/+inf teacher logits comes out NaN somewhere; its sum
+    # tells which (one reduction). The sum of a valid row is 1.
+    total = pt.sum(dim=1)
+    valid = torch.isfinite(total)
+    if not bool(valid.all()):
+        # all -inf rows are "no target"; rows holding NaN or +inf (unmasked) are flagged as non-finite
+        bad = torch.isnan(t) | torch.isposinf(t)
+        nonfinite = (bad & ~m).any(dim=1)
+        pt = torch.where(valid[:, None], pt, torch.zeros_like(pt))
+    else:
+        nonfinite = torch.zeros_like(valid)
     log_ps = torch.log_softmax(s, dim=1)
-    kl = (pt * (log_pt - log_ps)).sum(dim=1)
+    # KL = sum pt log pt - sum pt log ps; xlogy gives 0 * log 0 = 0 on masked pixels.
+    # (the cross term as a batched dot product: one BLAS call, no temporary map)
+    kl = torch.xlogy(pt, pt).sum(dim=1) - torch.linalg.vecdot(pt, log_ps, dim=1)
     return MaskedKL(kl=kl, valid=valid, nonfinite=nonfinite)
 
 
@@ -112,6 +118,14 @@ def masked_distillation_kl(
     if return_excluded:
         return loss, (~res.valid).sum()
     return loss
+
+
+def mean_over_valid(res: MaskedKL, student_logits: Tensor) -> Tensor:
+    """Mean of ``res.kl`` over the valid images; a zero still attached to ``student_logits`` if none is valid."""
+    n_valid = res.valid.sum()
+    if bool(n_valid > 0):
+        return res.kl[res.valid].sum() / n_valid
+    return student_logits.float().sum() * 0.0
 
 
 def mask_probability_mass(student_logits: Tensor, mask: Tensor) -> Tensor:

@@ -65,6 +65,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         optim=cfg.optim,
         student_spec=student_spec,
         augment=BatchAugment(**cfg.augment),
+        save_teacher=bool(cfg.get("save_teacher", False)),
     )
     callbacks = [_instantiate(c) for c in (cfg.callbacks or {}).values() if c is not None]
     logger = _instantiate(cfg.logger) if cfg.get("logger") else False
@@ -100,6 +101,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         border=metrics.border,
         radius=metrics.kept_radius,
         max_batches=cfg.summary.max_batches,
+        device=trainer.strategy.root_device,  # Lightning moved the module back to the CPU after fit
         extra={"global_step": int(trainer.global_step), "seed": int(cfg.seed)},
     )
     print(format_summary(summary))

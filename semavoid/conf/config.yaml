@@ -16,6 +16,8 @@ task_name: train
 # Resume: a checkpoint path, or "last" to continue from <output_dir>/checkpoints/last.ckpt.
 ckpt_path: null
 export_student: true
+# Keep the frozen teacher's weights in checkpoints too (off: checkpoints hold the student only).
+save_teacher: false
 
 paths:
   output_dir: ${hydra:runtime.output_dir}

@@ -14,7 +14,7 @@ from ..config import LossConfig, OptimConfig, section
 from ..data.augment import BatchAugment
 from ..detectors.base import Detector
 from ..errors import ConfigError
-from ..losses import mask_probability_mass, masked_kl_per_image
+from ..losses import mask_probability_mass, masked_kl_per_image, mean_over_valid
 from .schedule import WarmupPlateau
 
 __all__ = ["DistillationModule", "init_student_from_teacher"]
@@ -129,8 +129,7 @@ class DistillationModule(L.LightningModule):
         s = self.student(images)
         train_mask = dilate_batch_mask(mask, self.loss_cfg.train_dilate)
         res = masked_kl_per_image(t, s, train_mask)
-        n_valid = res.valid.sum()
-        kl = res.kl[res.valid].sum() / n_valid.clamp_min(1) if bool(n_valid > 0) else s.float().sum() * 0.0
+        kl = mean_over_valid(res, s)
         loss = kl
         c = self.loss_cfg
         if c.mass_weight > 0:

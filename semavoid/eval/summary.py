@@ -51,9 +51,18 @@ def write_summary(
     out.mkdir(parents=True, exist_ok=True)
     ks = sorted({int(x) for x in ks} | {int(k)})
     teacher, student = teacher.eval().to(device), student.eval().to(device)
-    batches = list(b for i, b in enumerate(batches) if max_batches is None or i < max_batches)
+    seen: dict[str, Any] = {"first": None, "images": 0}
+
+    def stream() -> Iterable[dict]:  # streamed, not kept: a COCO val split does not fit in memory
+        for i, batch in enumerate(batches):
+            if max_batches is not None and i >= max_batches:
+                return
+            seen["first"] = batch if seen["first"] is None else seen["first"]
+            seen["images"] += int(batch["image"].shape[0])
+            yield batch
+
     stats = evaluate_avoidance(
-        student, batches, ks, teacher=teacher, nms=nms, border=border, radius=radius, device=device
+        student, stream(), ks, teacher=teacher, nms=nms, border=border, radius=radius, device=device
     )
     t_on, s_on = stats[f"teacher_on_mask@{k}"], stats[f"student_on_mask@{k}"]
     summary: dict[str, Any] = {
@@ -63,7 +72,7 @@ def write_summary(
         "kept_unmasked": _clean(stats[f"kept@{k}"]),
         "reduction": _clean(t_on / s_on) if s_on > 0 else None,
         "avoid": list(avoid),
-        "num_images": sum(int(b["image"].shape[0]) for b in batches),
+        "num_images": seen["images"],
         "nms": int(nms),
         "kept_radius": float(radius),
         "curve": {
@@ -85,7 +94,7 @@ def write_summary(
     )
     cv2.imwrite(str(out / "avoidance_curve.png"), curve[..., ::-1])
     with torch.no_grad():
-        first = batches[0]
+        first = seen["first"]
         images = first["image"].to(device)
         fig = render_overlays(images.cpu(), first["mask"], teacher(images).cpu(), student(images).cpu(), k, nms)
     cv2.imwrite(str(out / "overlays.png"), fig[..., ::-1])
@@ -96,7 +105,7 @@ def format_summary(summary: dict[str, Any]) -> str:
     """One readable block of the headline figures."""
 
     def pct(v: float | None) -> str:
-        return "n/a" if v is None else f"{100 * v:.1f}%"
+        return "n/a" if v is None else f"{100 * v:.3g}%"
 
     red = summary.get("reduction")
     return (

@@ -1,11 +1,11 @@
 # @package _global_
 # The embedded CPU demo: self-distil the shipped TinyCNN teacher so that it avoids `person` on synthetic scenes.
 # No downloads; a few minutes on 2 CPU cores. `data.avoid=[car]` switches the class.
-# Beside the paper's KL it turns on the optional avoidance term (loss=avoid_mass); `loss=paper` is the ablation.
+# The loss is exactly the paper's; `loss=avoid_mass` adds the optional avoidance term (an ablation).
 defaults:
   - override /teacher: demo_tiny
   - override /student: copy_of_teacher
-  - override /loss: avoid_mass
+  - override /loss: paper
 
 task_name: demo
 optim:
