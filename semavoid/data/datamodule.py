@@ -6,6 +6,8 @@ from collections.abc import Sequence
 
 import lightning as L
 import torch
+import torch.distributed as dist
+from lightning.pytorch.overrides.distributed import UnrepeatedDistributedSampler
 from torch.utils.data import DataLoader, Dataset
 
 from ..errors import ConfigError
@@ -50,10 +52,16 @@ class SemanticDataModule(L.LightningDataModule):
 
     def _loader(self, ds: Dataset, shuffle: bool) -> DataLoader:
         gen = torch.Generator().manual_seed(self.seed) if shuffle else None
+        sampler = None
+        if not shuffle and dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
+            # Lightning's default DistributedSampler pads evaluation splits with repeated images, which would bias
+            # the validation KL and avoidance means; each image is evaluated by exactly one process here.
+            sampler = UnrepeatedDistributedSampler(ds, shuffle=False)
         return DataLoader(
             ds,
             batch_size=self.batch_size,
             shuffle=shuffle,
+            sampler=sampler,
             drop_last=shuffle,
             generator=gen,
             num_workers=self.num_workers,

@@ -1,0 +1,65 @@
+"""Two CPU processes (gloo, ddp_spawn) give the same validation metrics as one process on the same data."""
+
+from __future__ import annotations
+
+import lightning as L
+import pytest
+import torch
+
+from semavoid.callbacks import AvoidanceRate
+from semavoid.data import synthetic_datamodule
+from semavoid.detectors import build_detector
+from semavoid.distill import DistillationModule
+
+
+def validate(module, dm, devices):
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=devices,
+        strategy="ddp_spawn" if devices > 1 else "auto",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[AvoidanceRate(ks=[4, 8], nms=3)],
+    )
+    return trainer.validate(module, datamodule=dm, verbose=False)[0]
+
+
+@pytest.mark.slow
+def test_ddp_validation_metrics_equal_one_process():
+    torch.manual_seed(0)
+    spec = {"name": "tiny_cnn", "width": 4}
+    module = DistillationModule(build_detector(spec), build_detector(spec), student_init="scratch")
+    # 5 validation images on 2 processes: Lightning's default sampler would repeat one of them
+    dm = synthetic_datamodule(size=32, num_train=8, num_val=5, num_test=2, batch_size=2, clutter=3)
+    one = validate(module, dm, 1)
+    two = validate(module, dm, 2)
+    keys = ["val/kl", "val/student_on_mask@8", "val/teacher_on_mask@8", "val/kept@8", "val/student_on_mask@4"]
+    for k in keys:
+        assert two[k] == pytest.approx(one[k], rel=1e-5, abs=1e-7), k
+
+
+@pytest.mark.slow
+def test_ddp_training_steps_run(tmp_path):
+    spec = {"name": "tiny_cnn", "width": 4}
+    module = DistillationModule(build_detector(spec), build_detector(spec))
+    dm = synthetic_datamodule(size=32, num_train=16, num_val=4, num_test=2, batch_size=2, clutter=3)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=2,
+        strategy="ddp_spawn",
+        max_steps=3,
+        val_check_interval=2,
+        limit_val_batches=1,
+        check_val_every_n_epoch=None,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=str(tmp_path),
+    )
+    trainer.fit(module, datamodule=dm)
+    # ddp_spawn trains in child processes; their logged metrics come back to this one
+    metrics = trainer.callback_metrics
+    assert torch.isfinite(metrics["val/kl"]) and torch.isfinite(metrics["train/loss"])
