@@ -72,6 +72,32 @@ def test_demo_cli_runs_end_to_end_outside_the_repo(tmp_path):
         assert (out / f).is_file(), f
     assert "teacher on mask" in res.stdout
 
+    # resume from the last checkpoint (loaded with weights_only=True): the step count continues
+    resumed = tmp_path / "resumed"
+    ckpt = out / "checkpoints" / "last.ckpt"
+    res = run_cli(
+        ["+recipe=demo", *TINY_TRAIN, "trainer.max_steps=6", f"ckpt_path={ckpt}", f"hydra.run.dir={resumed}", "seed=7"],
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert json.loads((resumed / "summary.json").read_text())["global_step"] == 6
+
+
+def test_resuming_from_a_pickled_checkpoint_is_refused_and_runs_no_code(tmp_path):
+    import pickle
+
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    evil = tmp_path / "evil.ckpt"
+    evil.write_bytes(pickle.dumps({"state_dict": {}, "payload": Evil()}))
+    res = run_cli(["+recipe=demo", *TINY_TRAIN, f"ckpt_path={evil}", f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path)
+    assert res.returncode == 2 and "refusing to resume" in res.stderr and "Traceback" not in res.stderr
+    assert not marker.exists()
+
 
 @pytest.mark.slow
 def test_multirun_sweeps_two_values(tmp_path):

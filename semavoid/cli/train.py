@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import pickle
 import sys
 import warnings
 from pathlib import Path
@@ -20,7 +21,7 @@ from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.io import extract_state_dict, read_state_dict, weights_module
 from ..distill.module import DistillationModule
-from ..errors import ConfigError, SemavoidError
+from ..errors import ConfigError, DataError, SemavoidError
 from ..eval.summary import format_summary, write_summary
 
 log = logging.getLogger("semavoid")
@@ -78,7 +79,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     # The frozen teacher is in eval mode on purpose; Lightning's warning about it is noise here.
     warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode.*")
     warnings.filterwarnings("ignore", message=r".*overridden `on_after_batch_transfer`.*")
-    trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    ckpt = cfg.get("ckpt_path")
+    try:
+        trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise DataError(
+            f"refusing to resume from {ckpt}: it holds objects that only arbitrary unpickling could load "
+            f"(torch.load with weights_only=True said: {str(exc)[:300]})"
+        ) from None
 
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
     if best and Path(best).is_file():
