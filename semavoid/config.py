@@ -22,6 +22,8 @@ __all__ = [
     "OptimConfig",
     "MetricsConfig",
     "StudentConfig",
+    "SummaryConfig",
+    "PathsConfig",
     "section",
     "check_target_kwargs",
     "validate_train_config",
@@ -79,6 +81,20 @@ class MetricsConfig:
     nms: int = 5
     border: int = 0
     kept_radius: float = 2.0
+
+
+@dataclass
+class SummaryConfig:
+    """``summary`` section: ``max_batches`` limits the held-out summary (null = the whole test split)."""
+
+    max_batches: int | None = None
+
+
+@dataclass
+class PathsConfig:
+    """``paths`` section."""
+
+    output_dir: str = "."
 
 
 @dataclass
@@ -141,17 +157,49 @@ TOP_LEVEL = {
 }
 
 
+def _check_ranges(loss: LossConfig, optim: OptimConfig, metrics: MetricsConfig) -> None:
+    problems = []
+    if loss.mass_weight < 0 or loss.train_dilate < 0 or loss.mass_floor <= 0:
+        problems.append("loss.mass_weight and loss.train_dilate must be >= 0, loss.mass_floor > 0")
+    if loss.mass_form not in ("linear", "log"):
+        problems.append(f"loss.mass_form must be linear or log, got {loss.mass_form!r}")
+    if not 0 < optim.plateau_factor < 1:
+        problems.append(f"optim.plateau_factor must be in (0, 1), got {optim.plateau_factor}")
+    if optim.plateau_patience < 1 or optim.warmup_steps < 0 or optim.lr <= 0:
+        problems.append("optim.plateau_patience must be >= 1, optim.warmup_steps >= 0 and optim.lr > 0")
+    if metrics.nms > 1 and metrics.nms % 2 == 0:
+        problems.append(f"metrics.nms must be odd (or 0 for none), got {metrics.nms}")
+    if not metrics.ks or min(metrics.ks) < 1 or metrics.k < 1:
+        problems.append(f"metrics.ks and metrics.k must be positive budgets, got {metrics.ks} and {metrics.k}")
+    if problems:
+        raise ConfigError("; ".join(problems))
+
+
 def validate_train_config(cfg: DictConfig) -> None:
     """Check every section of the training config; raises :class:`ConfigError` naming the bad key."""
     unknown = sorted(set(cfg.keys()) - TOP_LEVEL)
     if unknown:
         raise ConfigError(f"unknown top-level config key(s) {unknown}; valid: {sorted(TOP_LEVEL)}")
-    for name, schema in (("loss", LossConfig), ("optim", OptimConfig), ("metrics", MetricsConfig)):
-        section(cfg.get(name), schema, name)
+    sections = {
+        name: section(cfg.get(name), schema, name)
+        for name, schema in (
+            ("loss", LossConfig),
+            ("optim", OptimConfig),
+            ("metrics", MetricsConfig),
+            ("summary", SummaryConfig),
+            ("paths", PathsConfig),
+        )
+    }
+    _check_ranges(sections["loss"], sections["optim"], sections["metrics"])
     student = section(cfg.student, StudentConfig, "student")
     if student.init not in ("teacher", "scratch"):
         raise ConfigError(f"student.init must be 'teacher' or 'scratch', got {student.init!r}")
     check_target_kwargs("data", cfg.data)
+    for name, node in (cfg.get("callbacks") or {}).items():
+        if node is not None:
+            check_target_kwargs(f"callbacks.{name}", node)
+    if cfg.get("logger"):
+        check_target_kwargs("logger", cfg.logger)
     check_target_kwargs("augment", {"_target_": "semavoid.data.augment.BatchAugment", **cfg.augment})
     from lightning import Trainer
 

@@ -57,7 +57,7 @@ def select_keypoints(
     Returns:
         keypoints ``(B,K,2)`` float32 ``(x, y)`` in pixels and scores ``(B,K)`` in descending order,
         ``K = min(k, H*W)``. When fewer than ``K`` pixels qualify, the tail has score ``-inf``: use
-        ``torch.isfinite(scores)`` as the validity mask.
+        ``scores > -inf`` as the validity mask.
     """
     maps = _as_maps(scores).float()
     b, h, w = maps.shape
@@ -88,7 +88,7 @@ def on_mask_fraction(keypoints: Tensor, scores: Tensor, mask: Tensor) -> tuple[T
 
     Args:
         keypoints: ``(B,K,2)`` ``(x, y)`` pixels from :func:`select_keypoints`.
-        scores: ``(B,K)``; entries with non-finite score are padding and ignored.
+        scores: ``(B,K)``; entries with score ``-inf`` are padding and ignored.
         mask: bool ``(B,H,W)``.
 
     Returns:
@@ -97,7 +97,7 @@ def on_mask_fraction(keypoints: Tensor, scores: Tensor, mask: Tensor) -> tuple[T
     m = _as_maps(mask).bool()
     b, h, w = m.shape
     on = m.flatten(1).gather(1, _pixel_index(keypoints, h, w))
-    valid = torch.isfinite(scores)
+    valid = scores > float("-inf")  # -inf marks padding; a +inf score is a real keypoint
     count = (on & valid).sum(dim=1)
     total = valid.sum(dim=1)
     frac = count.float() / total.float().where(total > 0, torch.full_like(total.float(), float("nan")))
@@ -126,9 +126,9 @@ def kept_fraction(
     m = _as_maps(mask).bool()
     _, h, w = m.shape
     t_on = m.flatten(1).gather(1, _pixel_index(teacher_kps, h, w))
-    t_valid = torch.isfinite(teacher_scores) & ~t_on
+    t_valid = (teacher_scores > float("-inf")) & ~t_on
     d = torch.cdist(teacher_kps.float(), student_kps.float())
-    d = d.masked_fill(~torch.isfinite(student_scores)[:, None, :], float("inf"))
+    d = d.masked_fill(~(student_scores > float("-inf"))[:, None, :], float("inf"))
     hit = (d.min(dim=2).values <= radius) & t_valid
     total = t_valid.sum(dim=1).float()
     return hit.sum(dim=1).float() / total.where(total > 0, torch.full_like(total, float("nan")))

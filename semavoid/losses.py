@@ -87,7 +87,8 @@ def masked_kl_per_image(teacher_logits: Tensor, student_logits: Tensor, mask: Te
         pt = torch.where(valid[:, None], pt, torch.zeros_like(pt))
     else:
         nonfinite = torch.zeros_like(valid)
-    log_ps = torch.log_softmax(s, dim=1)
+    # clamped: a -inf student logit (fp16 overflow, eps=0 maps) on a zero-target pixel must give 0, not 0 * -inf
+    log_ps = torch.log_softmax(s, dim=1).clamp_min(torch.finfo(torch.float32).min)
     # KL = sum pt log pt - sum pt log ps; xlogy gives 0 * log 0 = 0 on masked pixels.
     # (the cross term as a batched dot product: one BLAS call, no temporary map)
     kl = torch.xlogy(pt, pt).sum(dim=1) - torch.linalg.vecdot(pt, log_ps, dim=1)
@@ -120,20 +121,18 @@ def masked_distillation_kl(
     return loss
 
 
-def mean_over_valid(res: MaskedKL, student_logits: Tensor) -> Tensor:
-    """Mean of ``res.kl`` over the valid images; a zero still attached to ``student_logits`` if none is valid."""
-    n_valid = res.valid.sum()
-    if bool(n_valid > 0):
-        return res.kl[res.valid].sum() / n_valid
-    return student_logits.float().sum() * 0.0
+def mean_over_valid(res: MaskedKL) -> Tensor:
+    """Mean of ``res.kl`` over the valid images; a zero still attached to the student's graph if none is valid."""
+    # kl is 0 (and attached to the student's graph) on invalid images, so no branch and no device sync is needed
+    return res.kl.sum() / res.valid.sum().clamp_min(1)
 
 
 def mask_probability_mass(student_logits: Tensor, mask: Tensor) -> Tensor:
     """Mean over images of the student's spatial-softmax mass on masked pixels, in [0, 1].
 
-    An optional extra term beside the KL (off in the paper's recipes): the KL's gradient on a masked pixel is
-    P_S(p), the same as this term's up to the factor, so weighting it ``w`` pushes masked pixels down ``1 + w``
-    times harder while leaving the unmasked target untouched.
+    An optional extra term beside the KL (off in the paper's recipes). The KL's gradient on a masked pixel is
+    P_S(p); this term's is ``P_S(p) (1 - m)`` (m = the mass), so weighting it ``w`` pushes masked pixels down about
+    ``1 + w`` times harder; it also raises the unmasked logits by ``P_S(p) m`` each.
 
     Args:
         student_logits: ``(B,1,H,W)`` or ``(B,H,W)``.

@@ -8,9 +8,12 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from semavoid.config import validate_train_config
+from semavoid.detectors import build_detector
+from semavoid.detectors.registry import detector_spec_without_weights
 from semavoid.errors import ConfigError
 
 from .conftest import TINY_TRAIN, compose_config
@@ -34,6 +37,12 @@ def test_every_recipe_composes_and_validates(recipe, tmp_path):
     cfg = compose_config([f"+recipe={recipe}"], str(tmp_path))
     validate_train_config(cfg)
     OmegaConf.to_container(cfg, resolve=True)
+    # callbacks, logger and both detectors (without downloading weights) build from what the recipe says
+    for node in cfg.callbacks.values():
+        instantiate(node)
+    instantiate(cfg.logger)
+    build_detector(detector_spec_without_weights(OmegaConf.to_container(cfg.teacher, resolve=True)))
+    build_detector(OmegaConf.to_container(cfg.student.detector, resolve=True), load_weights=False)
 
 
 def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
@@ -46,6 +55,15 @@ def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
     cfg = compose_config(["+data.avod=[car]"], str(tmp_path))
     with pytest.raises(ConfigError, match="avod"):
         validate_train_config(cfg)
+    bad = {
+        "+callbacks.overlays.every_n_validation=2": "every_n_validation",
+        "+summary.max_batchez=3": "max_batchez",
+        "optim.plateau_factor=1": "plateau_factor",
+        "metrics.nms=4": "nms must be odd",
+    }
+    for override, message in bad.items():
+        with pytest.raises(ConfigError, match=message):
+            validate_train_config(compose_config([override], str(tmp_path)))
 
 
 def test_unknown_recipe_fails_loudly(tmp_path):
@@ -146,3 +164,21 @@ def test_wheel_ships_configs_and_recipes(tmp_path):
         "semavoid/assets/demo_teacher.pt",
     ):
         assert needed in names, needed
+
+
+def test_missing_resume_checkpoint_fails_before_training(tmp_path):
+    res = run_cli(["+recipe=demo", "ckpt_path=last", f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path)
+    assert res.returncode == 2 and "checkpoint to resume from not found" in res.stderr
+    assert "hydra.run.dir" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_errors_from_loader_workers_are_reported_by_their_last_line():
+    from semavoid.cli.train import _one_line
+    from semavoid.errors import DataError
+
+    exc = DataError(
+        "Caught DataError in DataLoader worker process 0.\nOriginal Traceback (most recent call last):\n"
+        '  File "x.py", line 1, in f\nsemavoid.errors.DataError: none of the 3 COCO images under /d can be read'
+    )
+    assert _one_line(exc) == "none of the 3 COCO images under /d can be read"
+    assert _one_line(DataError("plain message")) == "plain message"

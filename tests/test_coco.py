@@ -240,3 +240,17 @@ def test_real_astronaut_annotation(tmp_path):
     item = CocoDataset(tmp_path, src, [rec], size=256, train=False)[0]
     assert abs(item["mask"].float().mean().item() - mask.mean()) < 0.05
     assert abs(item["image"].mean().item() - skimage_data.astronaut().mean() / 255) < 0.01
+
+
+def test_keep_only_drops_the_json_and_keeps_the_same_masks(coco):
+    images, ann = coco
+    src = CocoMaskSource(ann, ["person"])
+    records = {r["image_id"]: r for r in src.records()}
+    before = {i: src(r) for i, r in records.items()}
+    fractions = {i: src.class_fraction(i) for i in records}
+    src.keep_only(records)
+    assert src.coco is None
+    for i, r in records.items():
+        assert np.array_equal(src(r), before[i]) and src.class_fraction(i) == fractions[i]
+    with pytest.raises(DataError):
+        src.records()

@@ -32,17 +32,18 @@ def test_k_is_clipped_and_exclude_and_border_respected():
 
 
 def test_on_mask_fraction_and_count():
-    kp = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]])
-    sc = torch.tensor([[4.0, 3.0, 2.0, float("-inf")]])
-    m = torch.tensor([[[True, False], [False, True]]])
+    m = torch.zeros(1, 2, 5, dtype=torch.bool)
+    m[0, 1, 3] = True  # row y=1, column x=3: swapping x and y would miss it
+    kp = torch.tensor([[[3.0, 1.0], [1.0, 1.0], [0.0, 0.0], [3.0, 0.0]]])
+    sc = torch.tensor([[4.0, float("inf"), 2.0, float("-inf")]])  # +inf is a keypoint, -inf is padding
     frac, count = on_mask_fraction(kp, sc, m)
-    assert count.item() == 2 and abs(frac.item() - 2 / 3) < 1e-6
+    assert count.item() == 1 and abs(frac.item() - 1 / 3) < 1e-6
 
 
 def test_kept_fraction_ignores_teacher_points_on_mask():
     m = torch.zeros(1, 10, 10, dtype=torch.bool)
-    m[0, 0, 0] = True
-    t_kp = torch.tensor([[[0.0, 0.0], [5.0, 5.0], [8.0, 2.0]]])
+    m[0, 2, 8] = True  # (x=8, y=2) is on the mask; (x=2, y=8) would not be
+    t_kp = torch.tensor([[[8.0, 2.0], [5.0, 5.0], [0.0, 0.0]]])
     s_kp = torch.tensor([[[6.0, 6.0], [9.0, 9.0]]])  # reproduces (5,5) within 1.42 px only
     ones = torch.ones(1, 3)
     k = kept_fraction(t_kp, ones, s_kp, torch.ones(1, 2), m, radius=2.0)

@@ -124,3 +124,15 @@ def test_mask_probability_mass():
     s = torch.zeros(1, 1, 2, 2)
     m = torch.tensor([[[True, False], [False, False]]])
     assert mask_probability_mass(s, m).item() == pytest.approx(0.25)
+
+
+def test_minus_inf_student_logit_on_a_masked_pixel_is_not_nan():
+    t = torch.zeros(1, 1, 2, 2)
+    s = torch.zeros(1, 1, 2, 2)
+    s[0, 0, 0, 0] = float("-inf")  # e.g. an fp16 overflow on a pixel the target never covers
+    m = torch.zeros(1, 2, 2, dtype=torch.bool)
+    m[0, 0, 0] = True
+    s.requires_grad_(True)
+    loss = masked_distillation_kl(t, s, m)
+    loss.backward()
+    assert torch.isfinite(loss) and loss.item() == pytest.approx(0.0, abs=1e-6) and torch.isfinite(s.grad).all()

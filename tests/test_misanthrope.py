@@ -71,9 +71,27 @@ def test_misanthrope_recipe_trains_on_tiny_coco_and_exports_into_kornia(tmp_path
         assert torch.allclose(trained(x), upstream((x - trained._mean) / trained._std), atol=1e-5)
 
 
-def test_offline_without_coco_fails_with_one_readable_line(tmp_path):
+def test_offline_without_weights_or_coco_fails_with_one_readable_line(tmp_path):
     res = run_cli(
         ["+recipe=misanthrope_dedode", "trainer=default", f"hydra.run.dir={tmp_path}/run"],
+        cwd=tmp_path,
+        env_extra={"COCO_ROOT": str(tmp_path / "no_coco"), "TORCH_HOME": str(tmp_path / "torch")},
+    )
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert "semavoid: error:" in res.stderr and "Traceback" not in res.stderr
+    # the weights are checked first: the message names the file, a URL and the cache folder to drop it into
+    assert "dedode_detector_L.pth" in res.stderr and "https://" in res.stderr
+    assert str(tmp_path / "torch" / "hub" / "checkpoints") in res.stderr
+
+
+def test_offline_without_coco_fails_with_one_readable_line(tmp_path, dedode_weights):
+    res = run_cli(
+        [
+            "+recipe=misanthrope_dedode",
+            "trainer=default",
+            f"teacher.weights={dedode_weights}",
+            f"hydra.run.dir={tmp_path}/run",
+        ],
         cwd=tmp_path,
         env_extra={"COCO_ROOT": str(tmp_path / "no_coco")},
     )

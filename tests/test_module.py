@@ -40,6 +40,8 @@ def test_student_init_from_teacher_copies_weights_and_scratch_does_not():
 def test_init_from_teacher_needs_the_same_architecture():
     with pytest.raises(ConfigError, match="same architecture"):
         DistillationModule(build_detector({"name": "classical"}), tiny(), student_init="teacher")
+    with pytest.raises(ConfigError, match="no trainable parameters"):
+        DistillationModule(build_detector({"name": "classical"}), build_detector({"name": "classical"}))
     with pytest.raises(ConfigError, match="differ in shape"):
         DistillationModule(tiny(4), tiny(8), student_init="teacher")
 
@@ -103,7 +105,7 @@ class NaNFirstImage(Detector):
 def test_nan_teacher_images_are_skipped_and_counted(tmp_path, tiny_datamodule):
     m = DistillationModule(NaNFirstImage(), tiny(), student_init="scratch")
     trainer(tmp_path, max_steps=3).fit(m, datamodule=tiny_datamodule)
-    assert m.nonfinite_images.item() == 3 and m.excluded_images.item() >= 3
+    assert m.nonfinite_images == 3 and m.excluded_images >= 3
     assert all(torch.isfinite(p).all() for p in m.student.parameters())
 
 
@@ -121,7 +123,7 @@ def test_all_masked_batches_are_counted_not_nan(tmp_path):
     m = DistillationModule(tiny(), tiny())
     t = trainer(tmp_path, max_steps=2)
     t.fit(m, datamodule=dm)
-    assert m.excluded_images.item() == 8 and torch.isfinite(t.callback_metrics["train/loss"])
+    assert m.excluded_images == 8 and torch.isfinite(t.callback_metrics["train/loss"])
 
 
 def test_bf16_autocast_on_cpu_trains_with_finite_loss(tmp_path, tiny_datamodule):

@@ -58,16 +58,17 @@ class AvoidanceRate(L.Callback):
         self.acc.update(stats)
 
     def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        keys = sorted(self.acc.sums)
-        if not keys:
-            return
+        # A fixed key list, reduced on every process even without a batch, so no process waits alone in the reduce.
+        names = ["student_on_mask", "student_count", "kept"] + (
+            [] if self.teacher_logged else ["teacher_on_mask", "teacher_count"]
+        )
+        keys = [f"{n}@{k}" for n in names for k in self.ks]
         sums = trainer.strategy.reduce(self.acc.as_tensor(keys, pl_module.device), reduce_op="sum")
         means = {k: float(s / c) if c > 0 else float("nan") for k, s, c in zip(keys, sums[0], sums[1])}
+        headline = f"student_on_mask@{self.ks[len(self.ks) // 2]}"
         for k, v in means.items():
             if "_count@" not in k:
-                pl_module.log(
-                    f"val/{k}", torch.tensor(v), prog_bar=k == f"student_on_mask@{self.ks[len(self.ks) // 2]}"
-                )
+                pl_module.log(f"val/{k}", torch.tensor(v), prog_bar=k == headline)
         self.last.update(means)
         if not trainer.sanity_checking:
             self.teacher_logged = True

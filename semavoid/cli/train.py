@@ -21,7 +21,7 @@ from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.io import extract_state_dict, read_state_dict, weights_module
 from ..distill.module import DistillationModule
-from ..errors import ConfigError, DataError, SemavoidError
+from ..errors import ConfigError, DataError, MissingResourceError, SemavoidError
 from ..eval.summary import format_summary, write_summary
 
 log = logging.getLogger("semavoid")
@@ -42,6 +42,30 @@ def _instantiate(node: Any) -> Any:
         raise
 
 
+def _resume_path(ckpt_path: str | None, out_dir: Path) -> str | None:
+    """The checkpoint to resume from: a file, or ``last`` = ``<output_dir>/checkpoints/last.ckpt``; checked now."""
+    if ckpt_path is None:
+        return None
+    path = out_dir / "checkpoints" / "last.ckpt" if str(ckpt_path) == "last" else Path(str(ckpt_path))
+    if not path.is_file():
+        hint = (
+            " (ckpt_path=last resumes the run in hydra.run.dir: pass the old run's directory)"
+            if ckpt_path == "last"
+            else ""
+        )
+        raise MissingResourceError(f"checkpoint to resume from not found: {path}{hint}")
+    return str(path)
+
+
+def _one_line(exc: BaseException) -> str:
+    """The error's own message; for one re-raised from a DataLoader worker, the last line of the worker's traceback."""
+    text = str(exc).strip()
+    if "Original Traceback" in text:
+        last = text.splitlines()[-1]
+        text = last.split(": ", 1)[1] if ": " in last else last
+    return text
+
+
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Run one training from a composed config and return the held-out summary."""
     validate_train_config(cfg)
@@ -53,11 +77,13 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     L.seed_everything(int(cfg.seed), workers=True)
     out_dir = Path(cfg.paths.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    datamodule = _instantiate(cfg.data)
+    ckpt = _resume_path(cfg.get("ckpt_path"), out_dir)
+    # detectors before data: a bad detector option should not wait for a COCO index to be built
     teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
     student_cfg = section(cfg.student, StudentConfig, "student")
     student_spec = OmegaConf.to_container(cfg.student.detector, resolve=True)
     student = build_detector(student_spec, load_weights=False)  # weights come from the teacher or from scratch
+    datamodule = _instantiate(cfg.data)
     module = DistillationModule(
         teacher,
         student,
@@ -79,7 +105,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     # The frozen teacher is in eval mode on purpose; Lightning's warning about it is noise here.
     warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode.*")
     warnings.filterwarnings("ignore", message=r".*overridden `on_after_batch_transfer`.*")
-    ckpt = cfg.get("ckpt_path")
     try:
         trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt, weights_only=True)
     except pickle.UnpicklingError as exc:
@@ -101,7 +126,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         out_dir,
         module.teacher,
         module.student,
-        datamodule.test_dataloader(),
+        datamodule.summary_dataloader(),
         avoid=list(datamodule.avoid),
         ks=metrics.ks,
         k=metrics.k,
@@ -123,7 +148,7 @@ def _hydra_main(cfg: DictConfig) -> float | None:
         summary = train(cfg)
     except SemavoidError as exc:
         # One readable line instead of a traceback wall: these errors say what is wrong and how to fix it.
-        print(f"semavoid: error: {exc}", file=sys.stderr)
+        print(f"semavoid: error: {_one_line(exc)}", file=sys.stderr)
         sys.exit(2)
     value = summary.get("student_on_mask") if summary else None
     log.debug("summary: %s", json.dumps(summary))

@@ -13,7 +13,7 @@ defaults:
 
 seed: 0
 task_name: train
-# Resume: a checkpoint path, or "last" to continue from <output_dir>/checkpoints/last.ckpt.
+# Resume: a checkpoint path, or "last" for <output_dir>/checkpoints/last.ckpt (with hydra.run.dir=<the old run>).
 ckpt_path: null
 export_student: true
 # Keep the frozen teacher's weights in checkpoints too (off: checkpoints hold the student only).

@@ -272,6 +272,7 @@ def coco_datamodule(
     for split, (images, ann) in splits.items():
         source = CocoMaskSource(ann, avoid, dilate=dilate, include_crowd=include_crowd)
         index = build_coco_index(source, min_fraction, cache_dir)
+        source.keep_only(r["image_id"] for r in index)  # the full json stays out of the loader workers
         sets[split] = CocoDataset(images, source, index, size, split == "train", size_multiple)
     val = sets["val"]
     test = (

@@ -50,10 +50,10 @@ class SemanticDataModule(L.LightningDataModule):
         self.batch_size, self.num_workers, self.seed = int(batch_size), int(num_workers), int(seed)
         self.avoid = tuple(avoid)
 
-    def _loader(self, ds: Dataset, shuffle: bool) -> DataLoader:
+    def _loader(self, ds: Dataset, shuffle: bool, distributed: bool = True) -> DataLoader:
         gen = torch.Generator().manual_seed(self.seed) if shuffle else None
         sampler = None
-        if not shuffle and dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
+        if distributed and not shuffle and dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
             # Lightning's default DistributedSampler pads evaluation splits with repeated images, which would bias
             # the validation KL and avoidance means; each image is evaluated by exactly one process here.
             sampler = UnrepeatedDistributedSampler(ds, shuffle=False)
@@ -76,6 +76,10 @@ class SemanticDataModule(L.LightningDataModule):
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self.test_set if self.test_set is not None else self.val_set, shuffle=False)
+
+    def summary_dataloader(self) -> DataLoader:
+        """The whole test split in one process (the held-out summary runs on rank 0 after a DDP fit)."""
+        return self._loader(self.test_set if self.test_set is not None else self.val_set, False, distributed=False)
 
 
 def synthetic_datamodule(

@@ -30,7 +30,7 @@ def response_to_logits(response: Tensor, sharpness: float = 1.0, eps: float = 1e
         eps: floor relative to the per-image maximum.
 
     Returns:
-        ``(B,1,H,W)`` float32 logits, at most 0.
+        ``(B,1,H,W)`` float32 logits, at most ``sharpness * log(1 + eps)``.
     """
     r = response.float().clamp_min(0)
     peak = r.flatten(1).amax(dim=1).clamp_min(torch.finfo(torch.float32).tiny).view(-1, 1, 1, 1)

@@ -26,7 +26,7 @@ class TinyCNN(Detector):
 
     The full-resolution stages are single convolutions and the work happens at 1/2 and below, so a step costs
     little on a CPU; the receptive field (about 90 px) sees an object's colour, texture and outline around a pixel.
-    ``width=16`` has about 86k parameters.
+    ``width=16`` has 146,657 parameters.
 
     Args:
         width: channels at full resolution (doubled at 1/2, quadrupled below).

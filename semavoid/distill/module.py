@@ -99,8 +99,14 @@ class DistillationModule(L.LightningModule):
             init_student_from_teacher(student, teacher)
         self.save_teacher = save_teacher
         self.augment = augment if augment is not None and augment.active else None
-        self.register_buffer("excluded_images", torch.zeros((), dtype=torch.long))
-        self.register_buffer("nonfinite_images", torch.zeros((), dtype=torch.long))
+        if not any(p.requires_grad for p in student.parameters()):
+            raise ConfigError(
+                f"the student ({type(student).__name__}) has no trainable parameters; a weightless teacher such as "
+                "'classical' needs a learnable student, e.g. student=tiny_cnn"
+            )
+        # Plain counters, not buffers: DDP broadcasts buffers from rank 0, which would erase the other ranks' counts.
+        self.excluded_images = 0
+        self.nonfinite_images = 0
         self._val_sum = torch.zeros(2, dtype=torch.float64)
 
     def train(self, mode: bool = True) -> DistillationModule:
@@ -129,7 +135,7 @@ class DistillationModule(L.LightningModule):
         s = self.student(images)
         train_mask = dilate_batch_mask(mask, self.loss_cfg.train_dilate)
         res = masked_kl_per_image(t, s, train_mask)
-        kl = mean_over_valid(res, s)
+        kl = mean_over_valid(res)
         loss = kl
         c = self.loss_cfg
         if c.mass_weight > 0:
@@ -139,14 +145,16 @@ class DistillationModule(L.LightningModule):
 
     def training_step(self, batch: dict, batch_idx: int) -> Tensor:
         loss, out = self._loss(batch)
-        # Images without a target (all masked, NaN/inf teacher) are left out of the loss and counted.
-        self.excluded_images += (~out["valid"]).sum()
-        self.nonfinite_images += out["nonfinite"].sum()
+        # Images without a target (all masked, NaN/inf teacher) are left out of the loss and counted: per process
+        # in the attributes, summed over processes in the logged per-epoch totals.
+        excluded, nonfinite = (~out["valid"]).sum(), out["nonfinite"].sum()
+        self.excluded_images += int(excluded)
+        self.nonfinite_images += int(nonfinite)
         b = batch["image"].shape[0]
         self.log("train/loss", loss.detach(), prog_bar=True, batch_size=b)
         self.log("train/kl", out["kl"], batch_size=b)
-        self.log("train/excluded_images", self.excluded_images.float(), batch_size=b)
-        self.log("train/nonfinite_images", self.nonfinite_images.float(), batch_size=b)
+        for name, value in (("excluded_images", excluded), ("nonfinite_images", nonfinite)):
+            self.log(f"train/{name}", value.float(), on_step=False, on_epoch=True, reduce_fx="sum", sync_dist=True)
         return loss
 
     def validation_step(self, batch: dict, batch_idx: int) -> dict[str, Tensor]:
@@ -186,12 +194,19 @@ class DistillationModule(L.LightningModule):
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step", "frequency": 1}}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["semavoid_counters"] = {
+            "excluded_images": self.excluded_images,
+            "nonfinite_images": self.nonfinite_images,
+        }
         if not self.save_teacher:
             checkpoint["state_dict"] = {
                 k: v for k, v in checkpoint["state_dict"].items() if not k.startswith("teacher.")
             }
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        counters = checkpoint.get("semavoid_counters", {})
+        self.excluded_images = int(counters.get("excluded_images", 0))
+        self.nonfinite_images = int(counters.get("nonfinite_images", 0))
         state = checkpoint["state_dict"]
         if not any(k.startswith("teacher.") for k in state):
             state.update({f"teacher.{k}": v for k, v in self.teacher.state_dict().items()})

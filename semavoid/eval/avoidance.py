@@ -39,13 +39,16 @@ def avoidance_batch_stats(
         "kept@k"]}``; NaN entries (images without a valid keypoint) are skipped when averaged.
     """
     out: dict[str, Tensor] = {}
+    # top-k is sorted, so one selection at the largest budget serves every smaller one by its prefix
+    kmax = max(int(k) for k in ks)
+    s_kp, s_sc = select_keypoints(student_logits, kmax, nms=nms, border=border)
+    if teacher_logits is not None:
+        t_kp, t_sc = select_keypoints(teacher_logits, kmax, nms=nms, border=border)
     for k in ks:
-        s_kp, s_sc = select_keypoints(student_logits, k, nms=nms, border=border)
-        out[f"student_on_mask@{k}"], out[f"student_count@{k}"] = on_mask_fraction(s_kp, s_sc, mask)
+        out[f"student_on_mask@{k}"], out[f"student_count@{k}"] = on_mask_fraction(s_kp[:, :k], s_sc[:, :k], mask)
         if teacher_logits is not None:
-            t_kp, t_sc = select_keypoints(teacher_logits, k, nms=nms, border=border)
-            out[f"teacher_on_mask@{k}"], out[f"teacher_count@{k}"] = on_mask_fraction(t_kp, t_sc, mask)
-            out[f"kept@{k}"] = kept_fraction(t_kp, t_sc, s_kp, s_sc, mask, radius)
+            out[f"teacher_on_mask@{k}"], out[f"teacher_count@{k}"] = on_mask_fraction(t_kp[:, :k], t_sc[:, :k], mask)
+            out[f"kept@{k}"] = kept_fraction(t_kp[:, :k], t_sc[:, :k], s_kp[:, :k], s_sc[:, :k], mask, radius)
     return out
 
 

@@ -70,6 +70,7 @@ def write_summary(
         "teacher_on_mask": _clean(t_on),
         "student_on_mask": _clean(s_on),
         "kept_unmasked": _clean(stats[f"kept@{k}"]),
+        # None both when the student has no keypoint on the class (infinite reduction) and when undefined
         "reduction": _clean(t_on / s_on) if s_on > 0 else None,
         "avoid": list(avoid),
         "num_images": seen["images"],
@@ -108,11 +109,12 @@ def format_summary(summary: dict[str, Any]) -> str:
         return "n/a" if v is None else f"{100 * v:.3g}%"
 
     red = summary.get("reduction")
+    infinite = red is None and summary.get("student_on_mask") == 0 and bool(summary.get("teacher_on_mask"))
     return (
         f"held-out summary ({summary['num_images']} images, avoid={summary['avoid']}, k={summary['k']}):\n"
         f"  teacher on mask : {pct(summary['teacher_on_mask'])}\n"
         f"  student on mask : {pct(summary['student_on_mask'])}"
-        f"  (reduction {'inf' if red is None else f'{red:.1f}x'})\n"
+        f"  (reduction {f'{red:.1f}x' if red is not None else 'inf' if infinite else 'n/a'})\n"
         f"  kept (teacher's unmasked keypoints reproduced within {summary.get('kept_radius', 2.0):g} px): "
         f"{pct(summary['kept_unmasked'])}"
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +81,19 @@ class CocoMaskSource(MaskSource):
         super().__init__(avoid, dilate)  # validates avoid against class_names, so the names come first
         self.include_crowd = bool(include_crowd)
         self._avoid_ids = {i for a in self.avoid for i in self._cat_ids[a]}
+        self._compact: dict[int, tuple[tuple[int, int], dict | None]] | None = None
+
+    def keep_only(self, image_ids: Iterable[int]) -> None:
+        """Keep just the merged avoided-class RLE of ``image_ids`` and drop the parsed json.
+
+        The train2017 json is several GB as Python objects, and every DataLoader worker (and DDP process) would
+        hold its own copy; the RLEs of the indexed images are a small fraction of that. Masks are unchanged.
+        """
+        compact = {}
+        for i in (int(x) for x in image_ids):
+            rles = self._avoided_rles(i)
+            compact[i] = (self._image_shape(i), mask_utils.merge(rles, intersect=0) if rles else None)
+        self._compact, self.coco = compact, None
 
     @property
     def class_names(self) -> tuple[str, ...]:
@@ -88,6 +101,8 @@ class CocoMaskSource(MaskSource):
 
     def records(self) -> list[dict]:
         """The record of every image in the json, sorted by image id."""
+        if self.coco is None:
+            raise DataError("records() needs the full annotations; it was called after keep_only()")
         return [
             {"image_id": int(im["id"]), "height": int(im["height"]), "width": int(im["width"]), "name": im["file_name"]}
             for im in sorted(self.coco.dataset["images"], key=lambda im: im["id"])
@@ -109,6 +124,10 @@ class CocoMaskSource(MaskSource):
         return rles
 
     def _image_shape(self, image_id: int) -> tuple[int, int]:
+        if self._compact is not None:
+            if image_id not in self._compact:
+                raise DataError(f"image id {image_id} is not among the images kept from {self.annotations}")
+            return self._compact[image_id][0]
         if image_id not in self.coco.imgs:
             raise DataError(f"image id {image_id} is not in {self.annotations}")
         im = self.coco.imgs[image_id]
@@ -121,17 +140,20 @@ class CocoMaskSource(MaskSource):
             raise DataError(
                 f"record of image {image_id} is {shape}, {self.annotations} says {self._image_shape(image_id)}"
             )
-        rles = self._avoided_rles(image_id)
-        if not rles:
-            return np.zeros(shape, bool)
+        merged = self._merged_rle(image_id)
         # merging the RLEs before decoding gives the union in one decode (same pixels as OR-ing annToMask)
-        return mask_utils.decode(mask_utils.merge(rles, intersect=0)).astype(bool)
+        return np.zeros(shape, bool) if merged is None else mask_utils.decode(merged).astype(bool)
+
+    def _merged_rle(self, image_id: int) -> dict | None:
+        if self._compact is not None:
+            self._image_shape(image_id)  # raises for an image that was not kept
+            return self._compact[image_id][1]
+        rles = self._avoided_rles(image_id)
+        return mask_utils.merge(rles, intersect=0) if rles else None
 
     def class_fraction(self, image_id: int) -> float:
         """Fraction of the pixels of ``image_id`` covered by the avoided classes (undilated, overlaps counted once)."""
         h, w = self._image_shape(int(image_id))
-        rles = self._avoided_rles(int(image_id))
-        if not rles:
-            return 0.0
+        merged = self._merged_rle(int(image_id))
         # the area of the merged RLE is computed on the run lengths, without decoding a full-size mask
-        return float(mask_utils.area(mask_utils.merge(rles, intersect=0))) / float(h * w)
+        return 0.0 if merged is None else float(mask_utils.area(merged)) / float(h * w)
