@@ -45,6 +45,21 @@ def test_every_recipe_composes_and_validates(recipe, tmp_path):
     build_detector(OmegaConf.to_container(cfg.student.detector, resolve=True), load_weights=False)
 
 
+def test_slurm_launcher_config_composes_without_submitting(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module("semavoid.conf", version_base="1.3"):
+        cfg = compose(
+            "config",
+            overrides=["+recipe=misanthrope_dedode", "hydra/launcher=slurm", f"paths.output_dir={tmp_path}"],
+            return_hydra_config=True,
+        )
+    launcher = cfg.hydra.launcher
+    assert launcher._target_.endswith("SlurmLauncher") and launcher.gpus_per_node == 1
+    assert launcher.name == "semavoid_misanthrope_dedode"
+
+
 def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
     cfg = compose_config(["+loss.mass_wieght=1"], str(tmp_path))
     with pytest.raises(ConfigError, match="mass_wieght"):
@@ -162,6 +177,7 @@ def test_wheel_ships_configs_and_recipes(tmp_path):
         "semavoid/conf/recipe/demo.yaml",
         "semavoid/conf/__init__.py",
         "semavoid/assets/demo_teacher.pt",
+        "semavoid/conf/hydra/launcher/slurm.yaml",
     ):
         assert needed in names, needed
 
