@@ -203,7 +203,7 @@ def validate_train_config(cfg: DictConfig) -> None:
     check_target_kwargs("augment", {"_target_": "semavoid.data.augment.BatchAugment", **cfg.augment})
     from lightning import Trainer
 
-    allowed = set(inspect.signature(Trainer.__init__).parameters) - {"self", "callbacks", "logger"}
+    allowed = set(inspect.signature(Trainer.__init__).parameters) - {"self", "callbacks", "logger", "plugins"}
     bad = sorted(set(cfg.trainer.keys()) - allowed)
     if bad:
         raise ConfigError(f"unknown trainer option(s) {bad} (see lightning.Trainer's arguments)")

@@ -20,6 +20,7 @@ from ..config import MetricsConfig, StudentConfig, section, validate_train_confi
 from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.io import extract_state_dict, read_state_dict, weights_module
+from ..distill.checkpoint_io import AtomicCheckpointIO
 from ..distill.module import DistillationModule
 from ..errors import ConfigError, DataError, MissingResourceError, SemavoidError
 from ..eval.summary import format_summary, write_summary
@@ -101,6 +102,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         callbacks=callbacks,
         logger=logger,
         default_root_dir=str(out_dir),
+        plugins=[AtomicCheckpointIO()],
     )
     # The frozen teacher is in eval mode on purpose; Lightning's warning about it is noise here.
     warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode.*")
