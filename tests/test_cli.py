@@ -198,3 +198,10 @@ def test_errors_from_loader_workers_are_reported_by_their_last_line():
     )
     assert _one_line(exc) == "none of the 3 COCO images under /d can be read"
     assert _one_line(DataError("plain message")) == "plain message"
+
+
+def test_ci_runs_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text()
+    ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
+    assert f"```bash\n{ci}\n```" in readme and "pytest" in ci
+    assert "```bash\npip install torch==2.13.0 -e . && semavoid +recipe=demo\n```" in readme
