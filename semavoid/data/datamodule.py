@@ -8,22 +8,50 @@ import lightning as L
 import torch
 import torch.distributed as dist
 from lightning.pytorch.overrides.distributed import UnrepeatedDistributedSampler
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from ..errors import ConfigError
 from ..masks.synthetic import SyntheticMaskSource
 from .datasets import SyntheticScenes
 from .synthetic import CLASSES, SceneConfig
 
-__all__ = ["SemanticDataModule", "synthetic_datamodule"]
+__all__ = ["SemanticDataModule", "EpochSampler", "synthetic_datamodule"]
+
+
+class EpochSampler(Sampler[int]):
+    """A shuffle that is a pure function of ``(seed, epoch)``, so a resumed run sees the same batches.
+
+    Lightning calls :meth:`set_epoch` before every epoch. :meth:`skip` makes the next pass start after the images
+    a resumed run has already trained on (once).
+    """
+
+    def __init__(self, num_items: int, seed: int):
+        self.num_items, self.seed, self.epoch, self._skip = int(num_items), int(seed), 0, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def skip(self, items: int) -> None:
+        self._skip = int(items)
+
+    def __len__(self) -> int:
+        return self.num_items
+
+    def __iter__(self):
+        order = torch.randperm(
+            self.num_items, generator=torch.Generator().manual_seed(self.seed * 1_000_003 + self.epoch)
+        )
+        start, self._skip = self._skip, 0
+        return iter(order[start:].tolist())
 
 
 class SemanticDataModule(L.LightningDataModule):
     """Train/val/test loaders over datasets that yield ``{"image", "mask", "name"}``.
 
     Batches are ``{"image": (B,3,H,W) float, "mask": (B,H,W) bool, "name": list[str]}``. Training batches are
-    shuffled with a seeded generator and drop the last incomplete batch; validation and test keep their order, so
-    the ``limit_val_batches`` validation batches are the same at every validation.
+    shuffled by :class:`EpochSampler` (a function of seed and epoch; its position is saved in checkpoints, so a
+    resumed run continues with the same batches) and drop the last incomplete batch; validation and test keep their
+    order, so the ``limit_val_batches`` validation batches are the same at every validation.
 
     Args:
         train, val, test: the datasets (``test`` may be None: the held-out summary then uses ``val``).
@@ -49,10 +77,33 @@ class SemanticDataModule(L.LightningDataModule):
         self.train_set, self.val_set, self.test_set = train, val, test
         self.batch_size, self.num_workers, self.seed = int(batch_size), int(num_workers), int(seed)
         self.avoid = tuple(avoid)
+        self.train_sampler = EpochSampler(len(train), seed)
+
+    def state_dict(self) -> dict:
+        """Where the training epoch stands (saved in checkpoints by Lightning), so a resumed run continues with the
+        batch an uninterrupted run would have trained on next."""
+        trainer = getattr(self, "trainer", None)
+        if trainer is None:
+            return {}
+        progress = trainer.fit_loop.epoch_loop.batch_progress.current
+        return {
+            "epoch": int(trainer.current_epoch),
+            "batches_done": int(progress.processed),
+            "world_size": int(trainer.world_size),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if not state:
+            return
+        per_epoch = len(self.train_set) // (self.batch_size * state["world_size"])
+        if state["batches_done"] >= per_epoch:  # saved at the end of an epoch: the next one starts afresh
+            return
+        self.train_sampler.set_epoch(state["epoch"])
+        # the skip is in the global order: under DDP each process had trained on batches_done of its own batches
+        self.train_sampler.skip(state["batches_done"] * self.batch_size * state["world_size"])
 
     def _loader(self, ds: Dataset, shuffle: bool, distributed: bool = True) -> DataLoader:
-        gen = torch.Generator().manual_seed(self.seed) if shuffle else None
-        sampler = None
+        sampler = self.train_sampler if shuffle else None
         if distributed and not shuffle and dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
             # Lightning's default DistributedSampler pads evaluation splits with repeated images, which would bias
             # the validation KL and avoidance means; each image is evaluated by exactly one process here.
@@ -60,10 +111,8 @@ class SemanticDataModule(L.LightningDataModule):
         return DataLoader(
             ds,
             batch_size=self.batch_size,
-            shuffle=shuffle,
             sampler=sampler,
             drop_last=shuffle,
-            generator=gen,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
         )
