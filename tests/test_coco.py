@@ -254,3 +254,12 @@ def test_keep_only_drops_the_json_and_keeps_the_same_masks(coco):
         assert np.array_equal(src(r), before[i]) and src.class_fraction(i) == fractions[i]
     with pytest.raises(DataError):
         src.records()
+
+
+def test_a_missing_image_file_is_skipped_and_counted(coco):
+    images, ann = coco
+    (images / "a.jpg").unlink()
+    src = CocoMaskSource(ann, ["person"])
+    ds = CocoDataset(images, src, build_coco_index(src, 0.01, cache_dir=images.parent), size=32, train=False)
+    names = [ds[i]["name"] for i in range(len(ds))]
+    assert "a.jpg" in ds.skipped and "a.jpg" not in names

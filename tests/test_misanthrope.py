@@ -121,3 +121,11 @@ def test_gpu_recipe_on_a_cpu_machine_says_how_to_run_on_cpu(tmp_path, monkeypatc
     cfg = compose_config(["+recipe=misanthrope_dedode"], str(tmp_path))
     with pytest.raises(ConfigError, match="trainer=default"):
         train(cfg)
+
+
+def test_an_unwritable_output_directory_fails_before_training(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")  # root ignores chmod; a path under a regular file is unwritable for anyone
+    cfg = compose_config(["+recipe=demo"], str(blocker / "run"))
+    with pytest.raises(ConfigError, match="cannot write to the output directory"):
+        train(cfg)

@@ -77,7 +77,16 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         )
     L.seed_everything(int(cfg.seed), workers=True)
     out_dir = Path(cfg.paths.output_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:  # fail now, not after hours of training when the first checkpoint is written
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / ".semavoid_write_check"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(
+            f"cannot write to the output directory {out_dir} ({exc.strerror or exc}); "
+            "set hydra.run.dir (or paths.output_dir) to a writable folder"
+        ) from None
     ckpt = _resume_path(cfg.get("ckpt_path"), out_dir)
     # detectors before data: a bad detector option should not wait for a COCO index to be built
     teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))

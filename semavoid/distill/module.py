@@ -146,7 +146,8 @@ class DistillationModule(L.LightningModule):
     def training_step(self, batch: dict, batch_idx: int) -> Tensor:
         loss, out = self._loss(batch)
         # Images without a target (all masked, NaN/inf teacher) are left out of the loss and counted: per process
-        # in the attributes, summed over processes in the logged per-epoch totals.
+        # in the attributes, summed over processes in the logged per-epoch totals. A batch with none left gives a
+        # zero loss that still runs backward, so DDP stays in step.
         excluded, nonfinite = (~out["valid"]).sum(), out["nonfinite"].sum()
         self.excluded_images += int(excluded)
         self.nonfinite_images += int(nonfinite)
