@@ -157,12 +157,18 @@ TOP_LEVEL = {
 }
 
 
-def _check_ranges(loss: LossConfig, optim: OptimConfig, metrics: MetricsConfig) -> None:
+def loss_problems(loss: LossConfig) -> list[str]:
+    """What is out of range in a loss config (empty when valid)."""
     problems = []
     if loss.mass_weight < 0 or loss.train_dilate < 0 or loss.mass_floor <= 0:
         problems.append("loss.mass_weight and loss.train_dilate must be >= 0, loss.mass_floor > 0")
     if loss.mass_form not in ("linear", "log"):
         problems.append(f"loss.mass_form must be linear or log, got {loss.mass_form!r}")
+    return problems
+
+
+def _check_ranges(loss: LossConfig, optim: OptimConfig, metrics: MetricsConfig) -> None:
+    problems = loss_problems(loss)
     if not 0 < optim.plateau_factor < 1:
         problems.append(f"optim.plateau_factor must be in (0, 1), got {optim.plateau_factor}")
     if optim.plateau_patience < 1 or optim.warmup_steps < 0 or optim.lr <= 0:

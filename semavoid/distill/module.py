@@ -10,7 +10,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from ..config import LossConfig, OptimConfig, section
+from ..config import LossConfig, OptimConfig, loss_problems, section
 from ..data.augment import BatchAugment
 from ..detectors.base import Detector
 from ..errors import ConfigError
@@ -82,8 +82,8 @@ class DistillationModule(L.LightningModule):
             raise ConfigError(f"student_init must be 'teacher' or 'scratch', got {student_init!r}")
         self.loss_cfg = loss if isinstance(loss, LossConfig) else section(loss, LossConfig, "loss")
         self.optim_cfg = optim if isinstance(optim, OptimConfig) else section(optim, OptimConfig, "optim")
-        if self.loss_cfg.mass_form not in ("linear", "log") or self.loss_cfg.mass_floor <= 0:
-            raise ConfigError(f"loss.mass_form must be linear or log and mass_floor > 0, got {self.loss_cfg}")
+        if problems := loss_problems(self.loss_cfg):  # the same check as the CLI's start-up validation
+            raise ConfigError("; ".join(problems))
         self.save_hyperparameters(
             {
                 "student_init": student_init,
