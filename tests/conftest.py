@@ -52,3 +52,9 @@ TINY_TRAIN = [
     "metrics.ks=[4,8]",
     "metrics.k=8",
 ]
+
+
+def compose_eval(overrides: list[str], output_dir: str):
+    """The ``semavoid-eval`` config as the CLI composes it, with a fixed output dir."""
+    with initialize_config_module("semavoid.conf", version_base="1.3"):
+        return compose("eval", overrides=[*overrides, f"paths.output_dir={output_dir}"])

@@ -189,7 +189,7 @@ def test_missing_resume_checkpoint_fails_before_training(tmp_path):
 
 
 def test_errors_from_loader_workers_are_reported_by_their_last_line():
-    from semavoid.cli.train import _one_line
+    from semavoid.cli.common import one_line as _one_line
     from semavoid.errors import DataError
 
     exc = DataError(

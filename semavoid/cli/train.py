@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import logging
 import pickle
-import sys
 import warnings
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from ..distill.checkpoint_io import AtomicCheckpointIO
 from ..distill.module import DistillationModule
 from ..errors import ConfigError, DataError, MissingResourceError, SemavoidError
 from ..eval.summary import format_summary, write_summary
+from .common import ensure_writable, report_and_exit
 
 log = logging.getLogger("semavoid")
 
@@ -58,15 +58,6 @@ def _resume_path(ckpt_path: str | None, out_dir: Path) -> str | None:
     return str(path)
 
 
-def _one_line(exc: BaseException) -> str:
-    """The error's own message; for one re-raised from a DataLoader worker, the last line of the worker's traceback."""
-    text = str(exc).strip()
-    if "Original Traceback" in text:
-        last = text.splitlines()[-1]
-        text = last.split(": ", 1)[1] if ": " in last else last
-    return text
-
-
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Run one training from a composed config and return the held-out summary."""
     validate_train_config(cfg)
@@ -77,16 +68,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         )
     L.seed_everything(int(cfg.seed), workers=True)
     out_dir = Path(cfg.paths.output_dir)
-    try:  # fail now, not after hours of training when the first checkpoint is written
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / ".semavoid_write_check"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ConfigError(
-            f"cannot write to the output directory {out_dir} ({exc.strerror or exc}); "
-            "set hydra.run.dir (or paths.output_dir) to a writable folder"
-        ) from None
+    ensure_writable(out_dir)
     ckpt = _resume_path(cfg.get("ckpt_path"), out_dir)
     # detectors before data: a bad detector option should not wait for a COCO index to be built
     teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
@@ -158,9 +140,7 @@ def _hydra_main(cfg: DictConfig) -> float | None:
     try:
         summary = train(cfg)
     except SemavoidError as exc:
-        # One readable line instead of a traceback wall: these errors say what is wrong and how to fix it.
-        print(f"semavoid: error: {_one_line(exc)}", file=sys.stderr)
-        sys.exit(2)
+        report_and_exit("semavoid", exc)
     value = summary.get("student_on_mask") if summary else None
     log.debug("summary: %s", json.dumps(summary))
     return value  # the objective of a sweep (Optuna-style sweepers minimise it)

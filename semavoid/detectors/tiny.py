@@ -36,6 +36,8 @@ class TinyCNN(Detector):
     named_weights = {
         # Fitted to the classical Hessian teacher on the synthetic scenes by `semavoid +recipe=fit_demo_teacher`.
         "demo-teacher": ["package:semavoid/assets/demo_teacher.pt"],
+        # The demo's student (`semavoid +recipe=demo`, seed 0): the teacher self-distilled to avoid `person`.
+        "demo-student": ["package:semavoid/assets/demo_student.pt"],
     }
 
     def __init__(self, width: int = 16):

@@ -1,0 +1,131 @@
+"""``semavoid-eval``: run a benchmark for one feature method, or compare several in one table.
+
+semavoid-eval +benchmark=hpatches features=sift benchmark.root=DIR hydra.run.dir=OUT
+semavoid-eval +benchmark=avoidance benchmark.source=synthetic 'compare=[demo_teacher,demo_teacher+SN,demo_student]'
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from ..errors import ConfigError, SemavoidError
+from ..eval.cache import FeatureCache
+from ..eval.registry import Benchmark, BenchmarkResult, benchmark_config, get_benchmark
+from ..eval.report import comparison_table, write_curves, write_result
+from ..features import GroundTruthMasker, PlainExtractor, SemanticFilter, build_features
+from .common import ensure_writable, report_and_exit
+
+log = logging.getLogger("semavoid.eval")
+
+__all__ = ["evaluate", "main"]
+
+TOP_LEVEL = {"benchmark", "features", "compare", "sn", "semantic_filter", "cache", "task_name", "paths"}
+SN_SUFFIX = "+SN"
+
+
+def _masker(spec: DictConfig) -> Any:
+    masks = spec.get("masks", "gt")
+    if masks == "gt":
+        return GroundTruthMasker(dilate=int(spec.get("dilate", 0)))
+    if isinstance(masks, DictConfig) and "_target_" in masks:
+        return instantiate(masks)  # any MaskSource, e.g. a folder of masks a segmentation network predicted
+    raise ConfigError(f"semantic_filter.masks must be 'gt' or a mask-source config with _target_, got {masks!r}")
+
+
+def _extractor(features: DictConfig, sn: bool, cfg: DictConfig) -> Any:
+    spec = OmegaConf.to_container(features, resolve=True)
+    method = build_features(spec)
+    return SemanticFilter(method, _masker(cfg.semantic_filter)) if sn else PlainExtractor(method)
+
+
+def _features_conf(name: str, cfg: DictConfig) -> DictConfig:
+    """``conf/features/<name>.yaml`` (or a yaml file path), resolved against this run's config."""
+    path = Path(name)
+    if not (path.suffix in (".yaml", ".yml") and path.is_file()):
+        res = resources.files("semavoid.conf").joinpath("features", f"{name}.yaml")
+        if not res.is_file():
+            known = sorted(
+                p.name[:-5]
+                for p in resources.files("semavoid.conf").joinpath("features").iterdir()
+                if p.name.endswith(".yaml")
+            )
+            raise ConfigError(f"unknown feature method {name!r} in compare; valid: {known} (or a .yaml path)")
+        path = Path(str(res))
+    run = cfg.copy()
+    OmegaConf.set_struct(run, False)
+    run.features = OmegaConf.load(path)  # replaced, not merged: its interpolations resolve against this run
+    return run.features
+
+
+def _label(features: DictConfig, fallback: str, sn: bool) -> str:
+    return str(features.get("label") or fallback) + (SN_SUFFIX if sn else "")
+
+
+def _run_one(bench: Benchmark, conf: Any, extractor: Any, out_dir: Path, cache_mode: str) -> BenchmarkResult:
+    ensure_writable(out_dir)
+    with FeatureCache(out_dir / "features.h5", extractor, mode=cache_mode) as cache:
+        return bench.run(cache, conf, out_dir)
+
+
+def evaluate(cfg: DictConfig) -> dict[str, Any]:
+    """Run the configured benchmark; return ``{method label: results.json content}``."""
+    if "benchmark" not in cfg or cfg.benchmark is None:
+        raise ConfigError("choose a benchmark: +benchmark=avoidance, +benchmark=hpatches or +benchmark=relpose")
+    unknown = sorted(set(cfg) - TOP_LEVEL)
+    if unknown:
+        raise ConfigError(f"unknown top-level key(s) {unknown}; valid: {sorted(TOP_LEVEL)}")
+    bench = get_benchmark(str(cfg.benchmark.get("name")))
+    conf = benchmark_config(bench, OmegaConf.to_container(cfg.benchmark, resolve=True))
+    out_dir = Path(cfg.paths.output_dir)
+    cache_mode = str(cfg.get("cache", "reuse"))
+    if not cfg.compare:
+        label = _label(cfg.features, "features", bool(cfg.sn))
+        result = _run_one(bench, conf, _extractor(cfg.features, bool(cfg.sn), cfg), out_dir, cache_mode)
+        flat = write_result(out_dir, bench, label, result)
+        print(comparison_table(bench, {label: flat}))
+        print(f"wrote {out_dir / 'results.json'}, items.csv and {', '.join(f'{c}.png' for c in result.curves)}")
+        return {label: flat}
+    results: dict[str, BenchmarkResult] = {}
+    flats: dict[str, Any] = {}
+    for entry in cfg.compare:
+        name, sn = (entry[: -len(SN_SUFFIX)], True) if str(entry).endswith(SN_SUFFIX) else (str(entry), False)
+        feats = _features_conf(name, cfg)
+        label = _label(feats, Path(name).stem, sn)
+        if label in results:
+            raise ConfigError(f"two compared methods are both labelled {label!r}; give one a features label")
+        sub = out_dir / label.replace("/", "_")
+        log.info("evaluating %s", label)
+        results[label] = _run_one(bench, conf, _extractor(feats, sn, cfg), sub, cache_mode)
+        flats[label] = write_result(sub, bench, label, results[label])
+    write_curves(out_dir, bench, results)
+    table = comparison_table(bench, flats)
+    (out_dir / "comparison.md").write_text(table)
+    (out_dir / "comparison.json").write_text(json.dumps(flats, indent=2) + "\n")
+    print(table)
+    print(f"wrote {out_dir / 'comparison.md'}, comparison.json and one folder per method")
+    return flats
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="eval")
+def _hydra_main(cfg: DictConfig) -> None:
+    try:
+        evaluate(cfg)
+    except SemavoidError as exc:
+        report_and_exit("semavoid-eval", exc)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,24 @@
+# Relative pose from two views: mutual-NN matches -> essential matrix with OpenCV USAC_MAGSAC on normalised
+# coordinates -> recoverPose. Error of a pair = max(rotation angle error, translation direction angle error, sign-
+# invariant) in degrees; a failed estimate is infinitely wrong. maa@10 = mean accuracy over 1..10 degrees (IMC).
+# format: imc        -> root/<scene>/set_100/{images/, calibration/calibration_<stem>.h5, new-vis-pairs/keys-th-0.1.npy}
+#         pairs      -> pairs_file (SuperGlue/LoFTR text format: name0 name1 rot0 rot1 K0(9) K1(9) T_0to1(16)), images
+#         trajectory -> root (frames, sorted by name), trajectory (TUM camera-to-world), intrinsics [fx, fy, cx, cy];
+#                       pairs `gap` frames apart with a baseline >= min_baseline (Wild-SLAM: 30 frames, 0.10 m)
+name: relpose
+format: imc
+root: ""
+scenes: null
+pairs_file: ""
+images: ""
+trajectory: ""
+intrinsics: null
+gap: 30
+min_baseline: 0.10
+max_pairs: null
+ransac_threshold: 1.0
+ransac_confidence: 0.99999
+ransac_max_iters: 10000
+thresholds: [1, 5, 10]
+# 2000 as the paper on Wild-SLAM; the IMC protocol uses 8000 (features.max_keypoints=8000)
+max_keypoints: 2000

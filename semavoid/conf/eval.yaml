@@ -1,0 +1,28 @@
+# semavoid-eval's root config: +benchmark=NAME (avoidance | hpatches | relpose) and features=NAME (conf/features).
+defaults:
+  - features: sift
+  - _self_
+
+task_name: eval
+# Several feature methods in one call (names of conf/features/*.yaml or paths to such files); "NAME+SN" is NAME
+# with the semantic filter below. Each gets OUT/<label>/, and OUT/comparison.md holds the table.
+compare: []
+# Apply the semantic filter to `features` (the "+SN" baseline of a single run).
+sn: false
+semantic_filter:
+  # gt: the benchmark's own class masks (an oracle segmentation network), or a mask-source config, e.g.
+  # {_target_: semavoid.masks.FolderMaskSource, root: DIR, classes: {person: 255}, avoid: [person]}
+  masks: gt
+  dilate: 0
+# reuse: keep the features in OUT/features.h5 between runs; overwrite: extract afresh.
+cache: reuse
+
+paths:
+  output_dir: ${hydra:runtime.output_dir}
+
+hydra:
+  run:
+    dir: outputs/eval/${oc.select:benchmark.name,none}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/eval/${oc.select:benchmark.name,none}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,7 @@
+# The shipped demo teacher (TinyCNN) with SIFT descriptors at its keypoints (weight-free).
+name: detector
+label: demo-teacher
+detector: {name: tiny_cnn, weights: demo-teacher}
+descriptor: {name: sift, size: 12}
+max_keypoints: ${oc.select:benchmark.max_keypoints,2048}
+nms: 3

@@ -1,0 +1,128 @@
+"""The ``avoidance`` benchmark (Fig. 4 of the paper): how many of a method's top-k keypoints land on a class.
+
+For every kept image the method extracts ``max(ks)`` keypoints once (features are sorted, so the top-k of every
+smaller budget is a prefix); ``k`` is clipped to the image's pixel count. A keypoint is on the class when the
+exact (undilated) mask is set at its nearest pixel. Per image: ``on_mask@k`` = fraction of the returned top-k on
+the class, ``count_on_mask@k`` = their number, ``keypoints@k`` = how many the method returned (classical
+detectors may find fewer than k). Reported values are means over images.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, DataError, MissingResourceError
+from .avoidance_data import coco_records, synthetic_records, voc_records
+from .cache import FeatureCache
+from .images import load_rgb
+from .registry import BenchmarkResult, register_benchmark
+
+log = logging.getLogger("semavoid.eval")
+
+__all__ = ["AvoidanceConfig", "run_avoidance", "on_mask_stats"]
+
+
+@dataclass
+class AvoidanceConfig:
+    source: str = "voc"
+    root: str = ""
+    annotations: str = ""
+    classes: list[str] = field(default_factory=lambda: ["person"])
+    min_fraction: float = 0.01
+    ks: list[int] = field(default_factory=lambda: [1000, 2000, 5000, 10000, 20000])
+    max_images: int | None = None
+    num_images: int = 128
+    seed: int = 0
+    size: int = 128
+    max_keypoints: int = 20000
+
+
+def on_mask_stats(keypoints: np.ndarray, mask: np.ndarray) -> tuple[float, int]:
+    """Fraction and number of ``(N,2)`` xy keypoints whose nearest pixel is set in bool ``mask`` ``(H,W)``.
+
+    NaN fraction when there are no keypoints.
+    """
+    if len(keypoints) == 0:
+        return float("nan"), 0
+    h, w = mask.shape
+    x = np.clip(np.rint(keypoints[:, 0]).astype(int), 0, w - 1)
+    y = np.clip(np.rint(keypoints[:, 1]).astype(int), 0, h - 1)
+    hits = mask[y, x]
+    return float(hits.mean()), int(hits.sum())
+
+
+def _records(conf: AvoidanceConfig) -> tuple[list[dict], int]:
+    if not 0.0 <= conf.min_fraction <= 1.0:
+        raise ConfigError(f"benchmark.min_fraction must be in [0, 1], got {conf.min_fraction}")
+    if conf.source == "voc":
+        return voc_records(conf.root, conf.classes, conf.min_fraction)
+    if conf.source == "coco":
+        return coco_records(conf.root, conf.annotations, conf.classes, conf.min_fraction)
+    if conf.source == "synthetic":
+        return synthetic_records(conf.classes, conf.min_fraction, conf.num_images, conf.seed, conf.size)
+    raise ConfigError(f"benchmark.source must be voc, coco or synthetic, got {conf.source!r}")
+
+
+@register_benchmark(
+    "avoidance",
+    AvoidanceConfig,
+    x_label="keypoints k",
+    lower_is_better=("on_mask", "count_on_mask"),
+    table_keys=("on_mask@",),
+    log_x=True,
+)
+def run_avoidance(cache: FeatureCache, conf: AvoidanceConfig, out_dir: Path) -> BenchmarkResult:
+    """``on_mask@k``, ``count_on_mask@k`` and ``keypoints@k`` (means over the kept images) for every k."""
+    ks = sorted({int(k) for k in conf.ks})
+    if not ks or ks[0] < 1:
+        raise ConfigError(f"benchmark.ks must be positive budgets, got {conf.ks}")
+    budget = cache.extractor.max_keypoints
+    if budget < ks[-1]:
+        raise ConfigError(
+            f"the feature method extracts at most {budget} keypoints but benchmark.ks goes up to {ks[-1]}; "
+            f"set features.max_keypoints={ks[-1]}"
+        )
+    records, seen = _records(conf)
+    if conf.max_images is not None:
+        records = records[: conf.max_images]
+    if not records:
+        raise DataError(
+            f"no image of the {conf.source} data has >= {conf.min_fraction:.0%} of {'+'.join(conf.classes)} pixels"
+        )
+    log.info("avoidance: %d of %d images have >= %g %s pixels", len(records), seen, conf.min_fraction, conf.classes)
+    rows, skipped = [], []
+    for rec in records:
+        load = rec["render"] if "render" in rec else (lambda p=rec["path"]: load_rgb(p))
+        try:
+            feats = cache.get(rec["name"], load, {"mask": rec["mask"]})
+        except (DataError, MissingResourceError) as exc:  # counted and reported, like a bad image in training
+            log.warning("avoidance: skipping %s: %s", rec["name"], exc)
+            skipped.append(rec["name"])
+            continue
+        mask = rec["mask"]
+        row: dict = {"image": rec["name"], "class_fraction": float(mask.mean())}
+        for k in ks:
+            top = feats.top(min(k, mask.size))
+            row[f"on_mask@{k}"], row[f"count_on_mask@{k}"] = on_mask_stats(top.keypoints, mask)
+            row[f"keypoints@{k}"] = len(top)
+        rows.append(row)
+    metrics: dict[str, float] = {}
+    for k in ks:
+        for key in (f"on_mask@{k}", f"count_on_mask@{k}", f"keypoints@{k}"):
+            vals = np.array([r[key] for r in rows], float)
+            metrics[key] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
+    if not rows:
+        raise DataError(f"none of the {len(records)} selected images could be read (e.g. {skipped[:3]})")
+    metrics["images"] = float(len(rows))
+    metrics["images_skipped"] = float(len(skipped))
+    curves = {
+        "on_mask": (ks, [metrics[f"on_mask@{k}"] for k in ks]),
+        "count_on_mask": (ks, [metrics[f"count_on_mask@{k}"] for k in ks]),
+    }
+    return BenchmarkResult(
+        metrics, rows, curves, {"images_seen": seen, "images_evaluated": len(rows), "skipped": skipped}
+    )

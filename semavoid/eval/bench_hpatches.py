@@ -1,0 +1,139 @@
+"""The ``hpatches`` benchmark: MMA and MHA on HPatches sequences (protocol in :mod:`semavoid.eval.homography`)."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, DataError, MissingResourceError
+from .cache import FeatureCache
+from .homography import corner_error, estimate_homography, match_accuracy, reprojection_errors
+from .images import load_rgb
+from .matching import mutual_nn_match
+from .registry import BenchmarkResult, register_benchmark
+
+log = logging.getLogger("semavoid.eval")
+
+__all__ = ["HPatchesConfig", "run_hpatches", "read_homography"]
+
+CURVE_THRESHOLDS = list(range(1, 11))
+
+
+@dataclass
+class HPatchesConfig:
+    root: str = ""
+    sequences: list[str] | None = None
+    exclude: list[str] = field(default_factory=list)
+    thresholds: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])
+    magsac_threshold: float = 3.0
+    magsac_confidence: float = 0.9999
+    magsac_max_iters: int = 10000
+    max_keypoints: int = 5000
+
+
+def read_homography(path: Path) -> np.ndarray:
+    """A ``(3,3)`` homography from HPatches' whitespace-separated text file."""
+    try:
+        H = np.loadtxt(path, dtype=np.float64)
+    except (OSError, ValueError) as exc:
+        raise DataError(f"cannot read the homography {path}: {exc}") from None
+    if H.shape != (3, 3):
+        raise DataError(f"{path} holds a {H.shape} array, expected a 3x3 homography")
+    return H
+
+
+def _sequences(conf: HPatchesConfig) -> list[str]:
+    root = Path(conf.root)
+    if not conf.root or not root.is_dir():
+        raise MissingResourceError(
+            f"HPatches not found at benchmark.root={conf.root!r}. Download "
+            "http://icvl.ee.ic.ac.uk/vbalnt/hpatches/hpatches-sequences-release.tar.gz, extract it and pass "
+            "benchmark.root=<...>/hpatches-sequences-release"
+        )
+    if conf.sequences is None:
+        seqs = sorted(p.name for p in root.iterdir() if p.is_dir() and p.name not in set(conf.exclude))
+    else:
+        seqs = list(conf.sequences)
+        missing = [s for s in seqs if not (root / s).is_dir()]
+        if missing:
+            raise MissingResourceError(
+                f"{len(missing)} of {len(seqs)} listed HPatches sequences are missing under {root} "
+                f"(e.g. {missing[:3]}); download the full release, "
+                "or set benchmark.sequences=null to evaluate the folders present"
+            )
+    if not seqs:
+        raise DataError(f"no sequence folders under {root}")
+    return seqs
+
+
+def _image(root: Path, seq: str, idx: int) -> Path:
+    for ext in ("ppm", "png", "jpg"):
+        if (p := root / seq / f"{idx}.{ext}").is_file():
+            return p
+    raise MissingResourceError(f"HPatches image {root / seq}/{idx}.ppm is missing")
+
+
+@register_benchmark("hpatches", HPatchesConfig, x_label="threshold (px)", table_keys=("mma@", "mha@"))
+def run_hpatches(cache: FeatureCache, conf: HPatchesConfig, out_dir: Path) -> BenchmarkResult:
+    """MMA/MHA over pairs (1, k), k = 2..6, of every sequence; ``mma@t``, ``mha@t`` and per subset ``.../i|v``."""
+    if not conf.thresholds or min(conf.thresholds) <= 0:
+        raise ConfigError(f"benchmark.thresholds must be positive pixel values, got {conf.thresholds}")
+    root = Path(conf.root)
+    seqs = _sequences(conf)
+    metric = cache.extractor.metric
+    rows, acc_curves, corner = [], [], []
+    for seq in seqs:
+        p0 = _image(root, seq, 1)
+        f0 = cache.get(f"{seq}/{p0.name}", lambda p=p0: load_rgb(p))
+        w, h = _size(cache, f"{seq}/{p0.name}", p0)
+        for k in range(2, 7):
+            pk = _image(root, seq, k)
+            fk = cache.get(f"{seq}/{pk.name}", lambda p=pk: load_rgb(p))
+            H = read_homography(root / seq / f"H_1_{k}")
+            m = mutual_nn_match(f0.descriptors, fk.descriptors, metric)
+            kp0, kpk = f0.keypoints[m[:, 0]], fk.keypoints[m[:, 1]]
+            acc = match_accuracy(reprojection_errors(kp0, kpk, H), CURVE_THRESHOLDS + list(conf.thresholds))
+            H_est = estimate_homography(
+                kp0,
+                kpk,
+                threshold=conf.magsac_threshold,
+                confidence=conf.magsac_confidence,
+                max_iters=conf.magsac_max_iters,
+            )
+            err = corner_error(H_est, H, w, h)
+            acc_curves.append(acc)
+            corner.append(err)
+            rows.append(
+                {"sequence": seq, "pair": f"1-{k}", "keypoints0": len(f0), "keypoints1": len(fk), "matches": len(m)}
+                | {f"mma@{t:g}": acc[float(t)] for t in conf.thresholds}
+                | {"corner_error": err}
+            )
+        log.info("hpatches %s: %d pairs done", seq, 5)
+    subset = np.array([r["sequence"][:2] for r in rows])
+    corner_arr = np.array(corner)
+    metrics: dict[str, float] = {}
+    for name, sel in (("", np.ones(len(rows), bool)), ("/i", subset == "i_"), ("/v", subset == "v_")):
+        if not sel.any():
+            continue
+        for t in conf.thresholds:
+            metrics[f"mma@{t:g}{name}"] = float(np.mean([a[float(t)] for a, s in zip(acc_curves, sel) if s]))
+            metrics[f"mha@{t:g}{name}"] = float(np.mean(corner_arr[sel] <= t))
+    metrics["pairs"] = float(len(rows))
+    metrics["matches_mean"] = float(np.mean([r["matches"] for r in rows]))
+    curves = {
+        "mma": (CURVE_THRESHOLDS, [float(np.mean([a[float(t)] for a in acc_curves])) for t in CURVE_THRESHOLDS]),
+        "mha": (CURVE_THRESHOLDS, [float(np.mean(corner_arr <= t)) for t in CURVE_THRESHOLDS]),
+    }
+    return BenchmarkResult(metrics, rows, curves, {"sequences": len(seqs)})
+
+
+def _size(cache: FeatureCache, name: str, path: Path) -> tuple[int, int]:
+    """(W, H) of image 1 from the cache's attribute, reading the image only when the cache has none."""
+    size = cache.image_size(name)
+    if size is None:
+        img = load_rgb(path)
+        size = (img.shape[1], img.shape[0])
+    return size

@@ -1,0 +1,196 @@
+"""Relative-pose benchmark: mutual-NN matches -> essential matrix (MAGSAC++) -> pose error against ground truth.
+
+Reported as in IMC / SuperGlue: the error of a pair is max(rotation error, translation-direction error) in degrees,
+a failed estimate counts as infinitely wrong, ``maa@10`` is the mean accuracy over the thresholds 1..10 degrees.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from .cache import FeatureCache
+from .images import load_rgb
+from .matching import mutual_nn_match
+from .pose import (
+    accuracy_at,
+    estimate_relative_pose,
+    mean_average_accuracy,
+    rotation_error_deg,
+    translation_error_deg,
+)
+from .registry import BenchmarkResult, register_benchmark
+from .relpose_data import PosePair, read_imc_pairs, read_pairs_file, read_trajectory_pairs
+
+log = logging.getLogger("semavoid.eval")
+
+__all__ = ["RelPoseConfig", "run_relpose", "read_relpose_pairs"]
+
+FORMATS = ("imc", "pairs", "trajectory")
+
+
+@dataclass
+class RelPoseConfig:
+    """``benchmark`` section of the relative-pose benchmark.
+
+    Attributes:
+        root: ``imc``: the folder of scene folders; ``trajectory``: the frame folder.
+        format: ``imc`` (IMC-2021 Phototourism), ``pairs`` (SuperGlue / LoFTR pairs file) or ``trajectory``
+            (frame folder + TUM trajectory, e.g. Wild-SLAM).
+        scenes: ``imc`` scenes to use (None = every scene folder).
+        pairs_file: ``pairs``: the pairs text file.
+        images: ``pairs``: the folder the pair names are relative to.
+        trajectory: ``trajectory``: the TUM file (camera-to-world).
+        intrinsics: ``trajectory``: ``[fx, fy, cx, cy]`` pixels.
+        gap: ``trajectory``: frame offset of a pair.
+        min_baseline: ``trajectory``: minimum camera-centre distance of a pair (trajectory units).
+        max_pairs: evaluate at most this many pairs, evenly spread over the list (None = all).
+        ransac_threshold: inlier threshold in pixels.
+        ransac_confidence, ransac_max_iters: MAGSAC++ settings.
+        thresholds: degrees at which ``acc@t`` is reported.
+        max_keypoints: the budget of every feature method (2000 as the paper on Wild-SLAM; 8000 for IMC).
+    """
+
+    root: str = ""
+    format: str = "imc"
+    scenes: list[str] | None = None
+    pairs_file: str = ""
+    images: str = ""
+    trajectory: str = ""
+    intrinsics: list[float] | None = None
+    gap: int = 30
+    min_baseline: float = 0.10
+    max_pairs: int | None = None
+    ransac_threshold: float = 1.0
+    ransac_confidence: float = 0.99999
+    ransac_max_iters: int = 10000
+    thresholds: list[float] = field(default_factory=lambda: [1.0, 5.0, 10.0])
+    max_keypoints: int = 2000
+
+
+def _check(conf: RelPoseConfig) -> None:
+    if conf.format not in FORMATS:
+        raise ConfigError(f"relpose format must be one of {FORMATS}, got {conf.format!r}")
+    if conf.max_pairs is not None and conf.max_pairs < 1:
+        raise ConfigError(f"max_pairs must be >= 1 or null, got {conf.max_pairs}")
+    if conf.ransac_threshold <= 0 or not 0 < conf.ransac_confidence < 1 or conf.ransac_max_iters < 1:
+        raise ConfigError(
+            "need ransac_threshold > 0, 0 < ransac_confidence < 1 and ransac_max_iters >= 1, got "
+            f"{conf.ransac_threshold}, {conf.ransac_confidence}, {conf.ransac_max_iters}"
+        )
+    if not conf.thresholds or any(t <= 0 for t in conf.thresholds):
+        raise ConfigError(f"thresholds must be a non-empty list of positive degrees, got {conf.thresholds}")
+    needed = {"imc": ["root"], "pairs": ["pairs_file", "images"], "trajectory": ["root", "trajectory"]}[conf.format]
+    unset = [k for k in needed if not getattr(conf, k)]
+    if unset:
+        raise ConfigError(f"relpose format {conf.format!r} needs {', '.join(unset)} to be set")
+
+
+def read_relpose_pairs(conf: RelPoseConfig) -> list[PosePair]:
+    """The pairs ``conf`` describes (all readers' checks apply), subsampled to ``max_pairs``."""
+    _check(conf)
+    if conf.format == "imc":
+        pairs = read_imc_pairs(conf.root, list(conf.scenes) if conf.scenes is not None else None)
+    elif conf.format == "pairs":
+        pairs = read_pairs_file(conf.pairs_file, conf.images)
+    else:
+        intr = list(conf.intrinsics) if conf.intrinsics is not None else None
+        pairs = read_trajectory_pairs(conf.root, conf.trajectory, intr, conf.gap, conf.min_baseline)
+    if conf.max_pairs is not None and len(pairs) > conf.max_pairs:
+        # evenly spread rather than a prefix, so every scene / part of a trajectory stays represented
+        keep = np.unique(np.linspace(0, len(pairs) - 1, conf.max_pairs).round().astype(int))
+        pairs = [pairs[i] for i in keep]
+    return pairs
+
+
+def _median(values: list[float]) -> float:
+    # inf (failures) must count, so no nan-aware or finite-only median
+    return float(np.median(values)) if values else float("nan")
+
+
+@register_benchmark(
+    "relpose",
+    RelPoseConfig,
+    x_label="threshold (deg)",
+    lower_is_better=("mre", "mte"),
+    table_keys=("maa@10", "acc@", "mre", "mte"),
+)
+def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> BenchmarkResult:
+    """Relative-pose accuracy of the cached extractor's features on the pairs of ``conf``.
+
+    Returns:
+        metrics ``maa@10``, ``acc@<t>``, ``mre``, ``mte`` (median errors, degrees), ``pairs``, ``failed`` and, for
+        IMC, ``maa@10/<scene>``; one row per pair; the curve ``accuracy`` over thresholds 1..10 degrees.
+    """
+    pairs = read_relpose_pairs(conf)
+    metric = cache.extractor.metric
+    log.info("relpose: %d pairs (%s)", len(pairs), conf.format)
+    rows: list[dict] = []
+    failed = 0
+    start = time.monotonic()
+    for i, pair in enumerate(pairs):
+        f0 = cache.get(pair.name0, partial(load_rgb, pair.path0))
+        f1 = cache.get(pair.name1, partial(load_rgb, pair.path1))
+        matches = mutual_nn_match(f0.descriptors, f1.descriptors, metric)
+        est = estimate_relative_pose(
+            f0.keypoints[matches[:, 0]],
+            f1.keypoints[matches[:, 1]],
+            pair.K0,
+            pair.K1,
+            conf.ransac_threshold,
+            conf.ransac_confidence,
+            conf.ransac_max_iters,
+        )
+        if est is None:
+            failed += 1
+            err_R = err_t = float("inf")
+            inliers = 0
+        else:
+            R, t, mask = est
+            err_R, err_t = rotation_error_deg(R, pair.R), translation_error_deg(t, pair.t)
+            inliers = int(mask.sum())
+        rows.append(
+            {
+                "scene": pair.scene,
+                "name0": pair.name0,
+                "name1": pair.name1,
+                "matches": len(matches),
+                "inliers": inliers,
+                "err_R": err_R,
+                "err_t": err_t,
+                "err": max(err_R, err_t),
+            }
+        )
+        if (i + 1) % 50 == 0 or i + 1 == len(pairs):
+            log.info("relpose: %d/%d pairs, %.1f s", i + 1, len(pairs), time.monotonic() - start)
+
+    errors = [r["err"] for r in rows]
+    metrics: dict[str, float] = {"maa@10": mean_average_accuracy(errors, 10)}
+    for t, acc in accuracy_at(errors, conf.thresholds).items():
+        metrics[f"acc@{t:g}"] = acc
+    metrics["mre"] = _median([r["err_R"] for r in rows])
+    metrics["mte"] = _median([r["err_t"] for r in rows])
+    metrics["pairs"] = float(len(rows))
+    metrics["failed"] = float(failed)
+    if conf.format == "imc":
+        for scene in sorted({r["scene"] for r in rows}):
+            metrics[f"maa@10/{scene}"] = mean_average_accuracy([r["err"] for r in rows if r["scene"] == scene], 10)
+    xs = [float(t) for t in range(1, 11)]
+    curve = accuracy_at(errors, xs)
+    info = {
+        "format": conf.format,
+        "pairs": len(rows),
+        "failed": failed,
+        "ransac": {
+            "threshold_px": conf.ransac_threshold,
+            "confidence": conf.ransac_confidence,
+            "max_iters": conf.ransac_max_iters,
+        },
+    }
+    return BenchmarkResult(metrics, rows, {"accuracy": (xs, [curve[x] for x in xs])}, info)

@@ -1,0 +1,123 @@
+"""Extracted features cached in an HDF5 file in hloc's layout, so re-evaluation never re-extracts.
+
+Layout: one group per image name (``seq/1.ppm`` nests as in hloc) holding ``keypoints`` (N,2) x,y pixels,
+``scores`` (N,) and ``descriptors`` (D,N), plus the attribute ``image_size`` (W,H). The file's attribute
+``semavoid_identity`` (JSON) records the extractor's settings: opening a cache made with other settings fails
+instead of silently mixing features. A group is marked complete only after all its datasets are written, so a run
+killed mid-write redoes that one image and keeps the rest.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from ..errors import ConfigError, DataError
+from ..features import Extractor, Features
+
+log = logging.getLogger("semavoid.eval")
+
+__all__ = ["FeatureCache", "read_features"]
+
+_DONE = "semavoid_complete"
+
+
+def read_features(group: h5py.Group) -> Features:
+    """The :class:`Features` stored in one hloc-layout group."""
+    return Features(group["keypoints"][()], group["scores"][()], group["descriptors"][()])
+
+
+class FeatureCache:
+    """Get features by image name, extracting and storing them on a miss.
+
+    Args:
+        path: the ``.h5`` file (``None``: no cache, always extract).
+        extractor: what makes features; needs ``identity()``.
+        mode: ``"reuse"`` (default), or ``"overwrite"`` (start the file afresh).
+    """
+
+    def __init__(self, path: str | Path | None, extractor: Extractor, mode: str = "reuse"):
+        if mode not in ("reuse", "overwrite"):
+            raise ConfigError(f"cache mode must be 'reuse' or 'overwrite', got {mode!r}")
+        self.extractor = extractor
+        self.identity = json.dumps(extractor.identity(), sort_keys=True, default=str)
+        self.extracted = self.reused = 0
+        self._sizes: dict[str, tuple[int, int]] = {}
+        self._file: h5py.File | None = None
+        self.path = None if path is None else Path(path)
+        self._mode = mode
+        self._opened = False
+
+    def _open(self) -> h5py.File | None:
+        """Open on first use, so a run that fails its checks before extracting leaves no file behind."""
+        if self._opened or self.path is None:
+            return self._file
+        self._opened = True
+        path = self.path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            f = h5py.File(path, "w" if self._mode == "overwrite" else "a")
+        except OSError as exc:
+            raise DataError(f"cannot open the feature cache {path}: {exc}. Delete it or set cache=overwrite.") from None
+        stored = f.attrs.get("semavoid_identity")
+        if stored is None:
+            f.attrs["semavoid_identity"] = self.identity
+        elif stored != self.identity:
+            f.close()
+            raise ConfigError(
+                f"{path} holds features extracted with other settings:\n  cached: {stored}\n  now:    {self.identity}\n"
+                "Use another output directory, or cache=overwrite to replace them."
+            )
+        self._file = f
+        return f
+
+    def get(self, name: str, load_image: Callable[[], np.ndarray], record: Mapping[str, Any] | None = None) -> Features:
+        """Features of image ``name``; ``load_image()`` (``(H,W,3)`` uint8 RGB) is called only on a miss."""
+        f = self._open()
+        if f is not None and name in f and f[name].attrs.get(_DONE, False):
+            self.reused += 1
+            return read_features(f[name])
+        image = load_image()
+        feats = self.extractor(image, {"name": name, **(record or {})})
+        self.extracted += 1
+        self._sizes[name] = (image.shape[1], image.shape[0])
+        if f is not None:
+            if name in f:  # an incomplete group from an interrupted run
+                del f[name]
+            g = f.create_group(name)
+            g.create_dataset("keypoints", data=feats.keypoints)
+            g.create_dataset("scores", data=feats.scores)
+            g.create_dataset("descriptors", data=feats.descriptors)
+            g.attrs["image_size"] = np.array([image.shape[1], image.shape[0]])
+            g.attrs[_DONE] = True
+            f.flush()
+        return feats
+
+    def image_size(self, name: str) -> tuple[int, int] | None:
+        """``(W, H)`` of an image this cache has features of, or None if unknown."""
+        if name in self._sizes:
+            return self._sizes[name]
+        f = self._open()
+        if f is not None and name in f and "image_size" in f[name].attrs:
+            w, h = (int(v) for v in f[name].attrs["image_size"])
+            return w, h
+        return None
+
+    def close(self) -> None:
+        """Close the file and log how many images were extracted and reused."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        log.info("features: %d extracted, %d reused from cache", self.extracted, self.reused)
+
+    def __enter__(self) -> FeatureCache:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

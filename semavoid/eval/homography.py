@@ -1,0 +1,63 @@
+"""Homography metrics of the HPatches protocol (as in ALIKE's evaluation, which the paper follows).
+
+- MMA@t: per pair, the fraction of mutual-NN matches whose reprojection error under the ground-truth homography
+  (image 1 -> image k) is ``< t`` pixels; a pair without matches scores 0. Mean over pairs.
+- MHA@t: per pair, a homography is estimated with OpenCV's USAC_MAGSAC; the four corners ``(0,0), (W-1,0), (0,H-1),
+  (W-1,H-1)`` of image 1 are mapped with the estimate and the ground truth; the pair is correct when the mean corner
+  distance is ``<= t`` pixels. No estimate (fewer than 4 matches, or MAGSAC fails) is an error of infinity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+
+__all__ = ["warp_points", "reprojection_errors", "match_accuracy", "estimate_homography", "corner_error"]
+
+
+def warp_points(points: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """``(N,2)`` points mapped by the ``(3,3)`` homography ``H`` (points at infinity become inf)."""
+    p = np.concatenate([np.asarray(points, np.float64), np.ones((len(points), 1))], 1) @ np.asarray(H, np.float64).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = p[:, :2] / p[:, 2:]
+    return np.where(np.isfinite(out), out, np.inf)
+
+
+def reprojection_errors(kp0: np.ndarray, kp1: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """Distances ``(M,)`` between ``H(kp0)`` and ``kp1`` for matched ``(M,2)`` keypoints."""
+    if len(kp0) == 0:
+        return np.zeros(0)
+    return np.linalg.norm(warp_points(kp0, H) - np.asarray(kp1, np.float64), axis=1)
+
+
+def match_accuracy(errors: np.ndarray, thresholds: Sequence[float]) -> dict[float, float]:
+    """``{t: fraction of errors < t}``; no match at all gives 0 for every threshold."""
+    errors = np.asarray(errors, float)
+    return {float(t): float((errors < t).mean()) if errors.size else 0.0 for t in thresholds}
+
+
+def estimate_homography(
+    kp0: np.ndarray, kp1: np.ndarray, *, threshold: float, confidence: float, max_iters: int
+) -> np.ndarray | None:
+    """USAC_MAGSAC homography ``(3,3)`` mapping ``kp0`` to ``kp1`` (``(M,2)`` each), or None if it cannot be found."""
+    if len(kp0) < 4:
+        return None
+    H, _ = cv2.findHomography(
+        np.asarray(kp0, np.float64),
+        np.asarray(kp1, np.float64),
+        method=cv2.USAC_MAGSAC,
+        ransacReprojThreshold=float(threshold),
+        maxIters=int(max_iters),
+        confidence=float(confidence),
+    )
+    return None if H is None or H.shape != (3, 3) or not np.isfinite(H).all() else H
+
+
+def corner_error(H_est: np.ndarray | None, H_gt: np.ndarray, width: int, height: int) -> float:
+    """Mean distance of image 1's corners mapped by ``H_est`` and ``H_gt``; inf when there is no estimate."""
+    if H_est is None:
+        return float("inf")
+    corners = np.array([[0, 0], [width - 1, 0], [0, height - 1], [width - 1, height - 1]], np.float64)
+    return float(np.linalg.norm(warp_points(corners, H_est) - warp_points(corners, H_gt), axis=1).mean())

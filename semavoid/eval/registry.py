@@ -1,0 +1,99 @@
+"""Benchmarks by name. Each is a function ``run(cache, conf, out_dir) -> BenchmarkResult`` with a dataclass schema
+for its config (unknown keys fail at start-up, before any extraction)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from ..errors import ConfigError
+
+__all__ = ["BenchmarkResult", "Benchmark", "BENCHMARKS", "register_benchmark", "get_benchmark", "benchmark_config"]
+
+
+@dataclass
+class BenchmarkResult:
+    """What a benchmark run produces.
+
+    Attributes:
+        metrics: flat ``{key: value}`` written to ``results.json`` (e.g. ``mma@3``, ``on_mask@1000``).
+        rows: one dict per evaluated item (image, pair), written to ``items.csv``.
+        curves: named ``(x, y)`` series for plots, e.g. ``{"on_mask": ([1000, 2000], [0.2, 0.25])}``.
+        info: counts and settings worth reporting (images kept, items skipped and why).
+    """
+
+    metrics: dict[str, float]
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    curves: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Benchmark:
+    name: str
+    schema: type
+    run: Callable[..., BenchmarkResult]
+    x_label: str = ""
+    lower_is_better: tuple[str, ...] = ()
+    table_keys: tuple[str, ...] = ()
+    log_x: bool = False
+
+
+BENCHMARKS: dict[str, Benchmark] = {}
+
+
+def register_benchmark(
+    name: str,
+    schema: type,
+    *,
+    x_label: str = "",
+    lower_is_better: tuple[str, ...] = (),
+    table_keys: tuple[str, ...] = (),
+    log_x: bool = False,
+) -> Callable[[Callable[..., BenchmarkResult]], Callable[..., BenchmarkResult]]:
+    """Decorator registering ``run(cache, conf, out_dir) -> BenchmarkResult`` under ``name``.
+
+    Args:
+        x_label: x axis of the curves.
+        lower_is_better: metric-key prefixes where smaller wins (for the bold in comparison tables).
+        table_keys: metric-key prefixes shown in comparison tables (overall values; per-subset keys hold a ``/``).
+        log_x: plot the curves on a log x axis.
+    """
+
+    def deco(fn: Callable[..., BenchmarkResult]) -> Callable[..., BenchmarkResult]:
+        BENCHMARKS[name] = Benchmark(name, schema, fn, x_label, tuple(lower_is_better), tuple(table_keys), log_x)
+        return fn
+
+    return deco
+
+
+def get_benchmark(name: str) -> Benchmark:
+    """The registered benchmark ``name`` (the list of valid names otherwise)."""
+    from . import bench_avoidance, bench_hpatches, bench_relpose  # noqa: F401  (registration)
+
+    if name not in BENCHMARKS:
+        raise ConfigError(f"unknown benchmark {name!r}; valid: {', '.join(sorted(BENCHMARKS))}")
+    return BENCHMARKS[name]
+
+
+def benchmark_config(bench: Benchmark, conf: Mapping[str, Any]) -> Any:
+    """``conf`` validated against the benchmark's schema (a typo fails naming the key and the valid ones)."""
+    keys = {k for k in conf if k != "name"}
+    valid = set(bench.schema.__dataclass_fields__)
+    unknown = sorted(keys - valid)
+    if unknown:
+        raise ConfigError(f"benchmark {bench.name} got unknown option(s) {unknown}; valid: {sorted(valid)}")
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(bench.schema), {k: conf[k] for k in keys})
+    except Exception as exc:
+        raise ConfigError(f"benchmark {bench.name}: {exc}".splitlines()[0]) from None
+    return OmegaConf.to_object(merged)
+
+
+def result_paths(out_dir: Path) -> dict[str, Path]:
+    """Where a run's outputs go."""
+    return {"results": out_dir / "results.json", "items": out_dir / "items.csv", "features": out_dir / "features.h5"}

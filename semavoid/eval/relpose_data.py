@@ -1,0 +1,293 @@
+"""Image pairs with ground-truth relative poses for the relative-pose benchmark.
+
+Three sources: an IMC-2021 Phototourism folder, a SuperGlue / LoFTR pairs file, and a frame folder with a TUM
+trajectory (e.g. Wild-SLAM). Every reader returns :class:`PosePair` with ``x1 = R x0 + t`` (camera 0 to camera 1).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import ConfigError, DataError, MissingResourceError
+
+log = logging.getLogger("semavoid.eval")
+
+__all__ = ["PosePair", "read_imc_pairs", "read_pairs_file", "read_trajectory_pairs", "quaternion_to_matrix"]
+
+IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".ppm", ".bmp", ".tif", ".tiff")
+IMC_LAYOUT = (
+    "root/<scene>/set_100/images/*.jpg, root/<scene>/set_100/calibration/calibration_<stem>.h5 (datasets K, R, T) "
+    "and optionally root/<scene>/set_100/new-vis-pairs/keys-th-0.1.npy (the IMC-2021 Phototourism validation data, "
+    "https://www.cs.ubc.ca/research/image-matching-challenge/2021/data/)"
+)
+
+
+@dataclass
+class PosePair:
+    """Two images and their relative pose.
+
+    Attributes:
+        name0, name1: stable relative names (cache keys), e.g. ``"scene/stem.jpg"``.
+        path0, path1: image files.
+        K0, K1: ``(3,3)`` intrinsics.
+        R: ``(3,3)`` and t: ``(3,)``: ``x1 = R x0 + t`` (camera-0 coordinates to camera-1).
+        scene: the scene (IMC) or sequence name, for per-scene metrics.
+    """
+
+    name0: str
+    name1: str
+    path0: Path
+    path1: Path
+    K0: np.ndarray
+    K1: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    scene: str = ""
+
+
+def _no_pairs(where: str) -> DataError:
+    return DataError(f"no image pairs found in {where}; check the files and the filters (gap, min_baseline)")
+
+
+# --- IMC-2021 Phototourism -------------------------------------------------------------------------------------
+
+
+def _imc_calibration(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if not path.is_file():
+        raise MissingResourceError(f"IMC calibration file missing: {path}. Expected layout: {IMC_LAYOUT}")
+    try:
+        with h5py.File(path, "r") as f:
+            K, R, T = (np.asarray(f[k][()], np.float64) for k in ("K", "R", "T"))
+    except (OSError, KeyError) as exc:
+        raise DataError(f"cannot read K, R, T from {path}: {exc}") from None
+    return K.reshape(3, 3), R.reshape(3, 3), T.reshape(3)
+
+
+def _imc_keys(path: Path, stems: set[str]) -> list[tuple[str, str]]:
+    try:
+        keys = np.load(path)  # never allow_pickle: a pickled object array could run code
+    except ValueError:
+        raise DataError(
+            f"{path} is an object array that only pickle can read; semavoid does not unpickle files. Re-save it as "
+            "strings: np.save(path, np.load(path, allow_pickle=True).astype(str)) (only if you trust the file)"
+        ) from None
+    pairs = []
+    for key in np.asarray(keys).reshape(-1):
+        key = key.decode() if isinstance(key, bytes) else str(key)
+        parts = key.split("-")
+        # a stem could itself hold '-', so take the split whose two halves are both known images
+        cands = [("-".join(parts[:i]), "-".join(parts[i:])) for i in range(1, len(parts))]
+        hit = [c for c in cands if c[0] in stems and c[1] in stems]
+        if not hit:
+            raise DataError(f"{path}: pair key {key!r} does not name two images of the scene")
+        pairs.append(hit[0])
+    return pairs
+
+
+def read_imc_pairs(root: str | Path, scenes: list[str] | None = None) -> list[PosePair]:
+    """Pairs of IMC-2021 Phototourism scenes (layout in ``IMC_LAYOUT``).
+
+    Args:
+        root: the folder holding one sub-folder per scene.
+        scenes: scene names; None = every sub-folder with a ``set_100``.
+
+    Returns:
+        the pairs of ``new-vis-pairs/keys-th-0.1.npy``, or all image pairs of a scene without that file.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise MissingResourceError(f"IMC root folder not found: {root}. Expected layout: {IMC_LAYOUT}")
+    if scenes is None:
+        scenes = sorted(p.name for p in root.iterdir() if (p / "set_100").is_dir())
+        if not scenes:
+            raise MissingResourceError(f"no scene folder with set_100/ in {root}. Expected layout: {IMC_LAYOUT}")
+    out: list[PosePair] = []
+    for scene in scenes:
+        base = root / scene / "set_100"
+        if not (base / "images").is_dir():
+            raise MissingResourceError(f"IMC scene images not found: {base / 'images'}. Expected layout: {IMC_LAYOUT}")
+        images = {p.stem: p for p in sorted((base / "images").iterdir()) if p.suffix.lower() in IMAGE_EXTS}
+        keys = base / "new-vis-pairs" / "keys-th-0.1.npy"
+        if keys.is_file():
+            pairs = _imc_keys(keys, set(images))
+        else:
+            log.info("%s: no %s, using all %d image pairs", scene, keys.name, len(images) * (len(images) - 1) // 2)
+            pairs = list(itertools.combinations(sorted(images), 2))
+        calib: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for s0, s1 in pairs:
+            for s in (s0, s1):
+                if s not in calib:
+                    calib[s] = _imc_calibration(base / "calibration" / f"calibration_{s}.h5")
+            (K0, R0, T0), (K1, R1, T1) = calib[s0], calib[s1]
+            # x_c = R x_w + T for each camera, so x_c1 = R1 R0^T x_c0 + (T1 - R1 R0^T T0)
+            R = R1 @ R0.T
+            p0, p1 = images[s0], images[s1]
+            out.append(PosePair(f"{scene}/{p0.name}", f"{scene}/{p1.name}", p0, p1, K0, K1, R, T1 - R @ T0, scene))
+    if not out:
+        raise _no_pairs(str(root))
+    return out
+
+
+# --- SuperGlue / LoFTR pairs file ------------------------------------------------------------------------------
+
+
+def read_pairs_file(pairs_file: str | Path, images: str | Path) -> list[PosePair]:
+    """Pairs of a text file in the SuperGlue / LoFTR format.
+
+    Each line: ``name0 name1 rot0 rot1 K0 (9 values, row-major) K1 (9) T_0to1 (16, row-major 4x4)``; names are
+    relative to ``images``. Empty lines and lines starting with ``#`` are skipped. EXIF rotations must be 0.
+    """
+    pairs_file, images = Path(pairs_file), Path(images)
+    fmt = "each line: name0 name1 rot0 rot1 K0(9) K1(9) T_0to1(16), image names relative to the image root"
+    if not pairs_file.is_file():
+        raise MissingResourceError(f"pairs file not found: {pairs_file} ({fmt}); set pairs_file=...")
+    if not images.is_dir():
+        raise MissingResourceError(f"image root not found: {images}; set images=<folder the pair names are under>")
+    out: list[PosePair] = []
+    for no, line in enumerate(pairs_file.read_text().splitlines(), 1):
+        tok = line.split()
+        if not tok or tok[0].startswith("#"):
+            continue
+        if len(tok) != 38:
+            raise DataError(f"{pairs_file}:{no}: expected 38 values ({fmt}), got {len(tok)}")
+        try:
+            rot0, rot1 = int(tok[2]), int(tok[3])
+            vals = np.array(tok[4:], np.float64)
+        except ValueError:
+            raise DataError(f"{pairs_file}:{no}: non-numeric value ({fmt})") from None
+        if rot0 or rot1:
+            raise DataError(
+                f"{pairs_file}:{no}: EXIF rotations rot0={rot0}, rot1={rot1} are not supported (the poses would have "
+                "to be rotated with the images); use a pairs file with upright images (rot0 = rot1 = 0)"
+            )
+        T = vals[18:].reshape(4, 4)
+        path0, path1 = images / tok[0], images / tok[1]
+        K0, K1 = vals[:9].reshape(3, 3), vals[9:18].reshape(3, 3)
+        scene = Path(tok[0]).parent.as_posix()
+        out.append(PosePair(tok[0], tok[1], path0, path1, K0, K1, T[:3, :3], T[:3, 3].copy(), scene))
+    if not out:
+        raise _no_pairs(str(pairs_file))
+    missing = sorted({str(p) for pair in out for p in (pair.path0, pair.path1) if not p.is_file()})
+    if missing:
+        raise MissingResourceError(
+            f"{len(missing)} image(s) named in {pairs_file} not found under {images}, e.g. {missing[0]}; set images=..."
+        )
+    return out
+
+
+# --- frame folder + TUM trajectory -----------------------------------------------------------------------------
+
+
+def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
+    """``(4,)`` quaternion ``(qx, qy, qz, qw)`` (TUM order) -> ``(3,3)`` rotation matrix."""
+    q = np.asarray(q, np.float64)
+    n = np.linalg.norm(q)
+    if n < 1e-12:
+        raise DataError("zero quaternion in the trajectory")
+    x, y, z, w = q / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``(F,)`` timestamps and ``(F,4,4)`` camera-to-world poses of a TUM trajectory file."""
+    stamps, poses = [], []
+    for no, line in enumerate(path.read_text().splitlines(), 1):
+        tok = line.split()
+        if not tok or tok[0].startswith("#"):
+            continue
+        try:
+            v = [float(x) for x in tok]
+        except ValueError:
+            raise DataError(f"{path}:{no}: non-numeric value (TUM format: timestamp tx ty tz qx qy qz qw)") from None
+        if len(v) != 8:
+            raise DataError(f"{path}:{no}: expected 8 values (timestamp tx ty tz qx qy qz qw), got {len(v)}")
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = quaternion_to_matrix(np.array(v[4:])), v[1:4]
+        stamps.append(v[0])
+        poses.append(T)
+    if not poses:
+        raise DataError(f"{path}: no poses (TUM format: timestamp tx ty tz qx qy qz qw per line)")
+    return np.array(stamps), np.stack(poses)
+
+
+def _match_frames(frames: list[Path], stamps: np.ndarray, poses: np.ndarray, tol: float, traj: Path) -> list:
+    """``[(frame, T_wc (4,4))]``: by index when the counts agree, else by numeric file stem == timestamp."""
+    if len(frames) == len(stamps):
+        return list(zip(frames, poses))
+    out = []
+    for f in frames:
+        try:
+            ts = float(f.stem)
+        except ValueError:
+            continue
+        i = int(np.argmin(np.abs(stamps - ts)))
+        if abs(stamps[i] - ts) <= tol:
+            out.append((f, poses[i]))
+    if len(out) < 2:
+        raise DataError(
+            f"{len(frames)} frames but {len(stamps)} poses in {traj}, and only {len(out)} frame(s) have a numeric "
+            f"file name within {tol} s of a timestamp; give one pose per frame, or name frames by their timestamp"
+        )
+    log.info("trajectory: matched %d of %d frames to poses by timestamp", len(out), len(frames))
+    return out
+
+
+def read_trajectory_pairs(
+    frames: str | Path,
+    trajectory: str | Path,
+    intrinsics: list[float] | None,
+    gap: int = 30,
+    min_baseline: float = 0.10,
+    tolerance: float = 0.02,
+) -> list[PosePair]:
+    """Pairs ``(i, i + gap)`` of a frame folder (sorted by file name) with a TUM camera-to-world trajectory.
+
+    Args:
+        frames: the image folder.
+        trajectory: ``timestamp tx ty tz qx qy qz qw`` per line (camera-to-world, ``#`` lines skipped).
+        intrinsics: ``[fx, fy, cx, cy]`` in pixels, shared by all frames.
+        gap: frame offset of a pair.
+        min_baseline: pairs whose camera centres are closer (trajectory units, usually metres) are dropped.
+        tolerance: seconds, when frames are matched to poses by timestamp.
+    """
+    frames, trajectory = Path(frames), Path(trajectory)
+    if intrinsics is None or len(intrinsics) != 4:
+        raise ConfigError(f"the trajectory format needs intrinsics=[fx, fy, cx, cy] (pixels), got {intrinsics}")
+    if int(gap) < 1 or min_baseline < 0:
+        raise ConfigError(f"gap must be >= 1 and min_baseline >= 0, got gap={gap}, min_baseline={min_baseline}")
+    if not frames.is_dir():
+        raise MissingResourceError(f"frame folder not found: {frames}; set root=<folder of the sequence's images>")
+    if not trajectory.is_file():
+        raise MissingResourceError(
+            f"trajectory file not found: {trajectory}; set trajectory=<TUM file: timestamp tx ty tz qx qy qz qw>"
+        )
+    files = sorted(p for p in frames.iterdir() if p.suffix.lower() in IMAGE_EXTS)
+    if not files:
+        raise MissingResourceError(f"no images ({', '.join(IMAGE_EXTS)}) in the frame folder {frames}")
+    stamps, poses = _read_tum(trajectory)
+    matched = _match_frames(files, stamps, poses, tolerance, trajectory)
+    fx, fy, cx, cy = (float(v) for v in intrinsics)
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]])
+    out: list[PosePair] = []
+    for i in range(len(matched) - int(gap)):
+        (f0, T_wc0), (f1, T_wc1) = matched[i], matched[i + int(gap)]
+        if np.linalg.norm(T_wc0[:3, 3] - T_wc1[:3, 3]) < min_baseline:
+            continue
+        T = np.linalg.inv(T_wc1) @ T_wc0  # camera 0 -> world -> camera 1
+        name0, name1 = f"{frames.name}/{f0.name}", f"{frames.name}/{f1.name}"
+        out.append(PosePair(name0, name1, f0, f1, K, K.copy(), T[:3, :3], T[:3, 3].copy(), frames.name))
+    if not out:
+        raise _no_pairs(f"{frames} ({len(matched)} frames, gap={gap}, min_baseline={min_baseline})")
+    return out

@@ -1,0 +1,16 @@
+"""Feature methods for evaluation: semavoid detectors + descriptors, OpenCV baselines, and the ``+SN`` filter."""
+
+from .base import FEATURE_METHODS, FeatureMethod, Features, build_features, register_features
+from .semantic_filter import Extractor, GroundTruthMasker, PlainExtractor, SemanticFilter
+
+__all__ = [
+    "FEATURE_METHODS",
+    "Extractor",
+    "FeatureMethod",
+    "Features",
+    "GroundTruthMasker",
+    "PlainExtractor",
+    "SemanticFilter",
+    "build_features",
+    "register_features",
+]

@@ -1,0 +1,126 @@
+"""The feature-method protocol: an RGB image -> keypoints, scores and descriptors (the hloc layout).
+
+Every benchmark talks to a :class:`FeatureMethod` only, so a semavoid detector with a descriptor, an OpenCV
+baseline and a ``+SN`` composition of either are interchangeable. Methods are registered by name and built from a
+config mapping with unknown options refused (a typo never silently falls back to a default).
+"""
+
+from __future__ import annotations
+
+import inspect
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal, TypeVar
+
+import numpy as np
+
+from ..errors import ConfigError
+
+__all__ = ["Features", "FeatureMethod", "FEATURE_METHODS", "register_features", "build_features"]
+
+
+@dataclass
+class Features:
+    """Local features of one image, sorted by descending score.
+
+    Attributes:
+        keypoints: ``(N,2)`` float32 ``(x, y)`` pixels (pixel centres at integers).
+        scores: ``(N,)`` float32, descending.
+        descriptors: ``(D,N)`` (float32, or uint8 for binary descriptors); ``D = 0`` for a detector without one.
+    """
+
+    keypoints: np.ndarray
+    scores: np.ndarray
+    descriptors: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.keypoints)
+        if self.keypoints.shape != (n, 2) or self.scores.shape != (n,):
+            raise ValueError(
+                f"keypoints must be (N,2) and scores (N,), got {self.keypoints.shape}, {self.scores.shape}"
+            )
+        if self.descriptors.ndim != 2 or self.descriptors.shape[1] != n:
+            raise ValueError(f"descriptors must be (D,{n}), got {self.descriptors.shape}")
+
+    def __len__(self) -> int:
+        return len(self.keypoints)
+
+    def top(self, k: int) -> Features:
+        """The ``k`` best (a prefix, since features are sorted)."""
+        return Features(self.keypoints[:k], self.scores[:k], self.descriptors[:, :k])
+
+    @staticmethod
+    def sorted(keypoints: np.ndarray, scores: np.ndarray, descriptors: np.ndarray, k: int) -> Features:
+        """The ``k`` highest-scoring of unsorted features (stable for ties)."""
+        order = np.argsort(-scores, kind="stable")[:k]
+        return Features(
+            np.ascontiguousarray(keypoints[order], np.float32),
+            np.ascontiguousarray(scores[order], np.float32),
+            np.ascontiguousarray(descriptors[:, order]),
+        )
+
+
+class FeatureMethod(ABC):
+    """A keypoint detector paired with a descriptor.
+
+    ``extract(image, exclude)`` returns at most ``max_keypoints`` :class:`Features`. ``exclude`` (bool ``(H,W)``,
+    True = never a keypoint) is how the ``+SN`` composition filters a method: every method honours it natively, so
+    the budget is filled from the allowed pixels instead of leaving holes.
+
+    Attributes:
+        metric: descriptor distance, ``"l2"`` or ``"hamming"``.
+        max_keypoints: the budget.
+    """
+
+    metric: ClassVar[Literal["l2", "hamming"]] = "l2"
+
+    def __init__(self, max_keypoints: int):
+        if int(max_keypoints) < 1:
+            raise ConfigError(f"max_keypoints must be >= 1, got {max_keypoints}")
+        self.max_keypoints = int(max_keypoints)
+
+    @abstractmethod
+    def extract(self, image: np.ndarray, exclude: np.ndarray | None = None) -> Features:
+        """Features of ``image`` (``(H,W,3)`` uint8 RGB); ``exclude`` bool ``(H,W)`` or None."""
+
+    def identity(self) -> dict[str, Any]:
+        """Everything that changes the output (stored with cached features, so a stale cache is detected)."""
+        return {"class": type(self).__qualname__, "max_keypoints": self.max_keypoints}
+
+
+FEATURE_METHODS: dict[str, type[FeatureMethod]] = {}
+F = TypeVar("F", bound=type[FeatureMethod])
+
+
+def register_features(name: str) -> Callable[[F], F]:
+    """Class decorator: make a :class:`FeatureMethod` buildable as ``{name: <name>, ...}``."""
+
+    def deco(cls: F) -> F:
+        if name in FEATURE_METHODS and FEATURE_METHODS[name] is not cls:
+            raise ValueError(f"feature method {name!r} is already registered to {FEATURE_METHODS[name].__qualname__}")
+        FEATURE_METHODS[name] = cls
+        return cls
+
+    return deco
+
+
+def check_kwargs(cls: type, kwargs: Mapping[str, Any], what: str) -> None:
+    """Refuse constructor arguments ``cls`` does not take, listing the valid ones."""
+    params = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+    unknown = sorted(set(kwargs) - set(params))
+    if unknown:
+        raise ConfigError(f"{what} {cls.__name__} got unknown option(s) {unknown}; valid options: {params}")
+
+
+def build_features(spec: Mapping[str, Any]) -> FeatureMethod:
+    """Make a feature method from ``{name: <registered name>, **options}`` (``label`` is ignored here)."""
+    from . import dense, opencv  # noqa: F401  (registration side effects)
+
+    kwargs = {k: v for k, v in dict(spec).items() if k != "label"}
+    name = kwargs.pop("name", None)
+    if name not in FEATURE_METHODS:
+        raise ConfigError(f"unknown feature method {name!r}; registered: {', '.join(sorted(FEATURE_METHODS))}")
+    cls = FEATURE_METHODS[name]
+    check_kwargs(cls, kwargs, "feature method")
+    return cls(**kwargs)

@@ -1,0 +1,65 @@
+"""Any semavoid detector (teacher, trained student, demo models, DeDoDe-L) as a feature method."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..detectors import build_detector
+from ..keypoints import select_keypoints
+from .base import FeatureMethod, Features, register_features
+from .descriptors import build_descriptor
+
+__all__ = ["DetectorFeatures"]
+
+
+@register_features("detector")
+class DetectorFeatures(FeatureMethod):
+    """Top-k keypoints of a dense detector (the same :func:`~semavoid.keypoints.select_keypoints` as training)
+    described by a :mod:`~semavoid.features.descriptors` descriptor.
+
+    Args:
+        detector: detector config, e.g. ``{name: dedode_l, weights: L-upright}`` or
+            ``{name: tiny_cnn, weights: outputs/demo/.../student.pt}`` (a Lightning checkpoint works too).
+        descriptor: ``{name: dedode, weights: B-upright}``, ``{name: sift, size: 12}`` or ``{name: none}``.
+        max_keypoints: budget.
+        nms: odd NMS window (0 for none).
+        border: pixels at the border without keypoints.
+        device: where the detector runs.
+    """
+
+    def __init__(
+        self,
+        detector: Mapping[str, Any],
+        descriptor: Mapping[str, Any] | None = None,
+        max_keypoints: int = 2048,
+        nms: int = 3,
+        border: int = 0,
+        device: str = "cpu",
+    ):
+        super().__init__(max_keypoints)
+        self.detector_spec = dict(detector)
+        self.device = torch.device(device)
+        self.detector = build_detector(self.detector_spec).eval().to(self.device)
+        self.descriptor = build_descriptor(descriptor)
+        self.nms, self.border = int(nms), int(border)
+
+    @torch.no_grad()
+    def extract(self, image: np.ndarray, exclude: np.ndarray | None = None) -> Features:
+        x = torch.from_numpy(np.ascontiguousarray(image)).to(self.device).permute(2, 0, 1)[None].float() / 255
+        ex = None if exclude is None else torch.from_numpy(np.asarray(exclude, bool))[None].to(self.device)
+        kp, sc = select_keypoints(self.detector(x), self.max_keypoints, nms=self.nms, border=self.border, exclude=ex)
+        ok = torch.isfinite(sc[0])
+        kp, sc = kp[0][ok].cpu().numpy(), sc[0][ok].cpu().numpy()
+        return Features(kp.astype(np.float32), sc.astype(np.float32), self.descriptor.describe(image, kp))
+
+    def identity(self) -> dict[str, Any]:
+        return super().identity() | {
+            "detector": {k: str(v) for k, v in self.detector_spec.items()},
+            "descriptor": self.descriptor.identity(),
+            "nms": self.nms,
+            "border": self.border,
+        }

@@ -1,0 +1,132 @@
+"""Descriptors for semavoid's dense detectors: DeDoDe-B/G through kornia (weights needed), SIFT at the detector's
+keypoints (no weights), or none (detection-only benchmarks such as avoidance)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from kornia.feature.dedode.dedode import urls as kornia_dedode_urls
+from kornia.feature.dedode.dedode_models import get_descriptor
+from torch import nn
+
+from ..detectors.base import IMAGENET_MEAN, IMAGENET_STD
+from ..detectors.io import load_detector_weights
+from ..errors import ConfigError
+from .base import check_kwargs
+from .opencv import sift_descriptors
+
+__all__ = ["Descriptor", "DeDoDeDescriptor", "SiftDescriptor", "NoDescriptor", "build_descriptor"]
+
+
+class Descriptor(ABC):
+    """``describe(image (H,W,3) uint8, keypoints (N,2) xy) -> (D,N)`` descriptors (L2-comparable, float32)."""
+
+    dim: int
+
+    @abstractmethod
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray: ...
+
+    def identity(self) -> dict[str, Any]:
+        return {"class": type(self).__qualname__}
+
+
+class NoDescriptor(Descriptor):
+    """No descriptor (``D = 0``): detection-only evaluations."""
+
+    dim = 0
+
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
+        return np.zeros((0, len(keypoints)), np.float32)
+
+
+class SiftDescriptor(Descriptor):
+    """Upright SIFT at the detector's keypoints, one fixed support size (weight-free; for the demo models).
+
+    Args:
+        size: support diameter in pixels.
+    """
+
+    dim = 128
+
+    def __init__(self, size: float = 12.0):
+        self.size = float(size)
+
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
+        return sift_descriptors(image, keypoints, self.size)[0]
+
+    def identity(self) -> dict[str, Any]:
+        return super().identity() | {"size": self.size}
+
+
+class _DeDoDeNet(nn.Module):
+    """Holds kornia's descriptor network so its state dict has the official key layout."""
+
+    named_weights: ClassVar[dict[str, list[str]]] = {k: list(v) for k, v in kornia_dedode_urls["descriptor"].items()}
+
+    def __init__(self, kind: str):
+        super().__init__()
+        self.net = get_descriptor(kind, torch.float16)
+
+    def weights_target(self) -> nn.Module:
+        return self.net
+
+
+class DeDoDeDescriptor(Descriptor):
+    """DeDoDe-B (VGG19) or DeDoDe-G (DINOv2 + VGG) dense descriptors sampled bilinearly at the keypoints.
+
+    Args:
+        weights: a kornia weight name (``B-upright``, ``G-upright``, ``B-C4`` ...; the kind is its first letter) or a
+            local ``dedode_descriptor_{B,G}.pth``; then ``kind`` says which.
+        kind: ``"B"`` or ``"G"``; inferred from a weight name.
+        device: where the network runs.
+    """
+
+    def __init__(self, weights: str = "B-upright", kind: str | None = None, device: str = "cpu"):
+        kind = kind or (weights[0] if weights in _DeDoDeNet.named_weights else None)
+        if kind not in ("B", "G"):
+            raise ConfigError(f"DeDoDe descriptor kind must be 'B' or 'G' (set descriptor.kind), got {kind!r}")
+        self.kind, self.weights, self.device = kind, weights, torch.device(device)
+        self.model = _DeDoDeNet(kind)
+        load_detector_weights(self.model, weights)
+        self.model.eval().to(self.device)
+        self.dim = 256
+        self._multiple = 14 if kind == "G" else 8
+
+    @torch.no_grad()
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
+        h, w = image.shape[:2]
+        x = torch.from_numpy(image).to(self.device).permute(2, 0, 1)[None].float() / 255
+        mean = torch.tensor(IMAGENET_MEAN, device=self.device).view(1, 3, 1, 1)
+        std = torch.tensor(IMAGENET_STD, device=self.device).view(1, 3, 1, 1)
+        x = (x - mean) / std
+        x = F.pad(x, (0, (-w) % self._multiple, 0, (-h) % self._multiple))
+        dense = self.model.net(x)[..., :h, :w].float()
+        kp = torch.from_numpy(np.asarray(keypoints, np.float32)).to(self.device)
+        # pixel centres at integers -> grid_sample's [-1, 1] with align_corners=False
+        grid = torch.stack([(kp[:, 0] + 0.5) / w, (kp[:, 1] + 0.5) / h], -1) * 2 - 1
+        d = F.grid_sample(dense, grid[None, None], mode="bilinear", align_corners=False)[0, :, 0]
+        self.dim = d.shape[0]
+        return F.normalize(d, dim=0).cpu().numpy()
+
+    def identity(self) -> dict[str, Any]:
+        return super().identity() | {"kind": self.kind, "weights": self.weights}
+
+
+_DESCRIPTORS: dict[str, type[Descriptor]] = {"none": NoDescriptor, "sift": SiftDescriptor, "dedode": DeDoDeDescriptor}
+
+
+def build_descriptor(spec: Mapping[str, Any] | None) -> Descriptor:
+    """``{name: none|sift|dedode, **options}``; ``None`` means no descriptor."""
+    if spec is None:
+        return NoDescriptor()
+    kwargs = dict(spec)
+    name = kwargs.pop("name", None)
+    if name not in _DESCRIPTORS:
+        raise ConfigError(f"unknown descriptor {name!r}; valid: {sorted(_DESCRIPTORS)}")
+    check_kwargs(_DESCRIPTORS[name], kwargs, "descriptor")
+    return _DESCRIPTORS[name](**kwargs)

@@ -1,0 +1,137 @@
+"""End-to-end benchmark runs on folders the tests write (HPatches from real photos, VOC, COCO, the demo's scenes)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from omegaconf import OmegaConf
+
+from semavoid.cli.evaluate import evaluate
+from semavoid.errors import ConfigError, DataError, MissingResourceError
+from semavoid.eval.registry import benchmark_config, get_benchmark
+
+from .coco_fixture import write_tiny_coco
+from .conftest import compose_eval
+from .eval_fixtures import write_hpatches, write_voc
+from .test_cli import run_cli
+
+SYNTH = ["+benchmark=avoidance", "benchmark.source=synthetic", "benchmark.num_images=32", "benchmark.ks=[16,64,256]"]
+
+
+@pytest.fixture(scope="module")
+def hpatches_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("hpatches")
+    write_hpatches(root)
+    return root
+
+
+@pytest.mark.parametrize("name", ["avoidance", "hpatches", "relpose"])
+def test_every_benchmark_config_composes_and_validates(name, tmp_path):
+    cfg = compose_eval([f"+benchmark={name}"], str(tmp_path))
+    conf = benchmark_config(get_benchmark(name), OmegaConf.to_container(cfg.benchmark, resolve=True))
+    assert OmegaConf.to_container(cfg.features, resolve=True)["max_keypoints"] == conf.max_keypoints
+
+
+def test_hpatches_default_list_is_the_108_sequences_of_the_protocol(tmp_path):
+    conf = compose_eval(["+benchmark=hpatches"], str(tmp_path)).benchmark
+    seqs = list(conf.sequences)
+    assert len(seqs) == len(set(seqs)) == 108
+    assert sum(s.startswith("i_") for s in seqs) == 52 and sum(s.startswith("v_") for s in seqs) == 56
+    assert len(conf.exclude) == 8 and not set(conf.exclude) & set(seqs)
+
+
+def test_hpatches_sift_on_warped_photos(hpatches_root, tmp_path, caplog):
+    over = ["+benchmark=hpatches", "features=sift", f"benchmark.root={hpatches_root}", "benchmark.sequences=null"]
+    res = evaluate(compose_eval(over, str(tmp_path)))["SIFT"]
+    # measured: mma@1/3/5 = 0.948/0.960/0.964, mha@1/3/5 = 1.0 (10 pairs, SIFT 5000 keypoints)
+    assert res["pairs"] == 10 and res["mma@3"] > 0.9 and res["mha@5"] >= 0.9
+    assert res["mma@1"] <= res["mma@3"] <= res["mma@5"]
+    assert {"mma@3/i", "mma@3/v", "mha@5/i", "mha@5/v"} <= set(res)
+    for f in ("results.json", "items.csv", "mma.png", "mha.png", "features.h5"):
+        assert (tmp_path / f).is_file(), f
+    assert json.loads((tmp_path / "results.json").read_text()) == res
+    # re-evaluation reads the cache; a fresh extraction gives the same numbers
+    with caplog.at_level("INFO", logger="semavoid.eval"):
+        assert evaluate(compose_eval(over, str(tmp_path)))["SIFT"] == res
+    assert "features: 0 extracted, 12 reused from cache" in caplog.text
+    assert evaluate(compose_eval([*over, "cache=overwrite"], str(tmp_path)))["SIFT"] == res
+
+
+def test_hpatches_missing_data_is_a_clear_error(hpatches_root, tmp_path):
+    with pytest.raises(MissingResourceError, match="2 of 108 listed|108 listed"):
+        evaluate(compose_eval(["+benchmark=hpatches", f"benchmark.root={hpatches_root}"], str(tmp_path)))
+    with pytest.raises(MissingResourceError, match="hpatches-sequences-release.tar.gz"):
+        evaluate(compose_eval(["+benchmark=hpatches", f"benchmark.root={tmp_path}/nope"], str(tmp_path)))
+    with pytest.raises(ConfigError, match=r"unknown option\(s\) \['treshold'\]"):
+        evaluate(compose_eval(["+benchmark=hpatches", "+benchmark.treshold=3"], str(tmp_path)))
+    with pytest.raises(ConfigError, match=r"choose a benchmark"):
+        evaluate(compose_eval([], str(tmp_path)))
+
+
+def test_cli_runs_hpatches_with_orb_and_reports_errors_in_one_line(hpatches_root, tmp_path):
+    out = tmp_path / "out"
+    args = ["+benchmark=hpatches", "features=orb", f"benchmark.root={hpatches_root}", "benchmark.sequences=null"]
+    r = run_cli([*args, f"hydra.run.dir={out}"], tmp_path, exe="semavoid-eval")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "| ORB |" in r.stdout and (out / "results.json").is_file()
+    r = run_cli(
+        ["+benchmark=hpatches", f"benchmark.root={tmp_path}/none", f"hydra.run.dir={out}2"],
+        tmp_path,
+        exe="semavoid-eval",
+    )
+    assert r.returncode == 2 and r.stderr.strip().startswith("semavoid-eval: error: HPatches not found")
+    assert "Traceback" not in r.stderr
+
+
+def test_avoidance_on_the_demo_scenes_shows_the_demo_gap(tmp_path):
+    cmp = "compare=[demo_teacher,demo_teacher+SN,demo_student]"
+    res = evaluate(compose_eval([*SYNTH, cmp], str(tmp_path)))
+    teacher, sn, student = res["demo-teacher"], res["demo-teacher+SN"], res["demo-student"]
+    # measured on these 28 images: teacher 12.3 % at k=64, student 0.00 %, +SN 0.00 %
+    assert teacher["on_mask@64"] > 0.08
+    assert student["on_mask@64"] < teacher["on_mask@64"] / 10
+    assert sn["on_mask@16"] == sn["on_mask@64"] == sn["on_mask@256"] == 0.0
+    assert sn["keypoints@256"] == teacher["keypoints@256"] == 256  # +SN fills its budget elsewhere
+    table = (tmp_path / "comparison.md").read_text()
+    assert "| demo-teacher+SN | **0.00** |" in table
+    for f in ("on_mask.png", "count_on_mask.png", "comparison.json", "demo-student/results.json"):
+        assert (tmp_path / f).is_file(), f
+
+
+def test_avoidance_needs_the_budget_and_known_classes(tmp_path):
+    with pytest.raises(ConfigError, match="set features.max_keypoints=256"):
+        evaluate(compose_eval([*SYNTH, "features=demo_teacher", "features.max_keypoints=100"], str(tmp_path)))
+    with pytest.raises(ConfigError, match="valid: .*person"):
+        evaluate(compose_eval([*SYNTH, "benchmark.classes=[persn]"], str(tmp_path)))
+    with pytest.raises(ConfigError, match=r"min_fraction must be in \[0, 1\]"):
+        evaluate(compose_eval([*SYNTH, "benchmark.min_fraction=2"], str(tmp_path)))
+
+
+def test_avoidance_on_voc_keeps_images_with_enough_class_pixels(tmp_path):
+    fractions = write_voc(tmp_path / "voc")
+    over = ["+benchmark=avoidance", f"benchmark.root={tmp_path / 'voc'}", "benchmark.ks=[10,100]", "features=sift"]
+    res = evaluate(compose_eval(over, str(tmp_path / "out")))["SIFT"]
+    assert res["images"] == sum(f >= 0.01 for f in fractions.values()) == 1
+    with pytest.raises(ConfigError, match="unknown VOC class.*tvmonitor"):
+        evaluate(compose_eval([*over, "benchmark.classes=[people]"], str(tmp_path / "out2")))
+    with pytest.raises(MissingResourceError, match="VOCtrainval_11-May-2012.tar"):
+        evaluate(compose_eval([*over[:-1], f"benchmark.root={tmp_path}"], str(tmp_path / "out3")))
+
+
+def test_avoidance_on_coco_counts_unreadable_images(tmp_path):
+    images, ann = write_tiny_coco(tmp_path)
+    over = [
+        "+benchmark=avoidance",
+        "benchmark.source=coco",
+        f"benchmark.root={images}",
+        f"benchmark.annotations={ann}",
+        "benchmark.ks=[5,20]",
+        "features=demo_teacher",
+    ]
+    res = evaluate(compose_eval(over, str(tmp_path / "out")))["demo-teacher"]
+    assert res["images"] == 4 and res["images_skipped"] == 2  # corrupt.jpg and empty.jpg
+    info = json.loads((tmp_path / "out" / "info.json").read_text())
+    assert sorted(info["skipped"]) == ["corrupt.jpg", "empty.jpg"]
+    with pytest.raises(DataError, match="no image of the coco data has >= 90%"):
+        evaluate(compose_eval([*over, "benchmark.min_fraction=0.9"], str(tmp_path / "o2")))
