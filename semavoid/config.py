@@ -41,12 +41,19 @@ class LossConfig:
             does not fade as m shrinks (it fades only once m is below ``mass_floor``).
         mass_floor: see ``mass_form``.
         train_dilate: pixels by which training masks are grown for the loss only (metrics use exact masks).
+        nonfinite_teacher: ``skip_step``: NaN/inf teacher logits in any image on any process skip the optimizer step
+            on every process (as AMP's GradScaler does for non-finite gradients); ``skip_image``: only those images
+            leave the loss. Either way they are counted. A step with no usable image anywhere is always skipped.
+        max_skips_in_a_row: this many skipped steps in a row stop the training with an error (the masks or the
+            teacher are broken; the last checkpoint is kept).
     """
 
     mass_weight: float = 0.0
     mass_form: str = "linear"
     mass_floor: float = 1e-3
     train_dilate: int = 0
+    nonfinite_teacher: str = "skip_step"
+    max_skips_in_a_row: int = 100
 
 
 @dataclass
@@ -164,6 +171,10 @@ def loss_problems(loss: LossConfig) -> list[str]:
         problems.append("loss.mass_weight and loss.train_dilate must be >= 0, loss.mass_floor > 0")
     if loss.mass_form not in ("linear", "log"):
         problems.append(f"loss.mass_form must be linear or log, got {loss.mass_form!r}")
+    if loss.nonfinite_teacher not in ("skip_step", "skip_image"):
+        problems.append(f"loss.nonfinite_teacher must be skip_step or skip_image, got {loss.nonfinite_teacher!r}")
+    if loss.max_skips_in_a_row < 1:
+        problems.append(f"loss.max_skips_in_a_row must be >= 1, got {loss.max_skips_in_a_row}")
     return problems
 
 

@@ -8,7 +8,7 @@ import torch
 
 from semavoid.callbacks import AvoidanceRate
 from semavoid.data import synthetic_datamodule
-from semavoid.detectors import build_detector
+from semavoid.detectors import Detector, build_detector
 from semavoid.distill import DistillationModule
 
 
@@ -63,3 +63,37 @@ def test_ddp_training_steps_run(tmp_path):
     # ddp_spawn trains in child processes; their logged metrics come back to this one
     metrics = trainer.callback_metrics
     assert torch.isfinite(metrics["val/kl"]) and torch.isfinite(metrics["train/loss"])
+
+
+class NaNOnRankOne(Detector):
+    """A teacher whose logits are NaN on the second process only (mean-colour logits elsewhere)."""
+
+    def logits(self, x):
+        out = x.mean(1, keepdim=True).clone()
+        if torch.distributed.is_initialized() and torch.distributed.get_rank() == 1:
+            out[:] = float("nan")
+        return out
+
+
+@pytest.mark.slow
+def test_ddp_nan_teacher_on_one_process_skips_the_step_on_every_process(tmp_path):
+    student = build_detector({"name": "tiny_cnn", "width": 4})
+    module = DistillationModule(NaNOnRankOne(), student, student_init="scratch")
+    before = {k: v.clone() for k, v in student.state_dict().items()}
+    dm = synthetic_datamodule(size=32, num_train=16, num_val=4, num_test=2, batch_size=2, clutter=3)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=2,
+        strategy="ddp_spawn",
+        max_steps=3,
+        limit_val_batches=0,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=str(tmp_path),
+    )
+    trainer.fit(module, datamodule=dm)  # rank 0 alone stepping would desynchronise the replicas (or hang)
+    assert trainer.callback_metrics["train/skipped_steps"] == 3  # the 3 steps ran, none updated the weights
+    # ddp_spawn copies rank 0's weights back: unchanged, because rank 0 skipped too
+    assert all(torch.equal(before[k], v) for k, v in module.student.state_dict().items())

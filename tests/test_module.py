@@ -5,7 +5,7 @@ import torch
 from semavoid.callbacks import AvoidanceRate, KeypointOverlays
 from semavoid.detectors import Detector, build_detector
 from semavoid.distill import DistillationModule, WarmupPlateau
-from semavoid.errors import ConfigError
+from semavoid.errors import ConfigError, DataError
 
 
 def tiny(width=4):
@@ -102,11 +102,30 @@ class NaNFirstImage(Detector):
         return out
 
 
-def test_nan_teacher_images_are_skipped_and_counted(tmp_path, tiny_datamodule):
+def test_nan_teacher_skips_the_step_and_training_continues(tmp_path, tiny_datamodule):
     m = DistillationModule(NaNFirstImage(), tiny(), student_init="scratch")
+    before = {k: v.clone() for k, v in m.student.state_dict().items()}
+    t = trainer(tmp_path, max_steps=3)
+    t.fit(m, datamodule=tiny_datamodule)
+    assert t.global_step == 3 and m.skipped_steps == 3 and m.nonfinite_images == 3
+    assert all(torch.equal(before[k], v) for k, v in m.student.state_dict().items())  # no decay, no moments
+    assert not t.optimizers[0].state  # AdamW never stepped
+    assert t.callback_metrics["train/skipped_steps"] == 3
+
+
+def test_nan_teacher_images_only_leave_the_loss_with_skip_image(tmp_path, tiny_datamodule):
+    m = DistillationModule(NaNFirstImage(), tiny(), student_init="scratch", loss={"nonfinite_teacher": "skip_image"})
+    before = {k: v.clone() for k, v in m.student.state_dict().items()}
     trainer(tmp_path, max_steps=3).fit(m, datamodule=tiny_datamodule)
-    assert m.nonfinite_images == 3 and m.excluded_images >= 3
+    assert m.nonfinite_images == 3 and m.excluded_images >= 3 and m.skipped_steps == 0
     assert all(torch.isfinite(p).all() for p in m.student.parameters())
+    assert any(not torch.equal(before[k], v) for k, v in m.student.state_dict().items())
+
+
+def test_too_many_skipped_steps_in_a_row_stop_with_a_clear_error(tmp_path, tiny_datamodule):
+    m = DistillationModule(NaNFirstImage(), tiny(), student_init="scratch", loss={"max_skips_in_a_row": 2})
+    with pytest.raises(DataError, match="2 optimizer steps in a row had no usable target"):
+        trainer(tmp_path, max_steps=5).fit(m, datamodule=tiny_datamodule)
 
 
 def test_all_masked_batches_are_counted_not_nan(tmp_path):
@@ -124,6 +143,7 @@ def test_all_masked_batches_are_counted_not_nan(tmp_path):
     t = trainer(tmp_path, max_steps=2)
     t.fit(m, datamodule=dm)
     assert m.excluded_images == 8 and torch.isfinite(t.callback_metrics["train/loss"])
+    assert m.skipped_steps == 2  # nothing to learn from: the optimizer did not step
 
 
 def test_bf16_autocast_on_cpu_trains_with_finite_loss(tmp_path, tiny_datamodule):
@@ -142,3 +162,36 @@ def test_tensorboard_logger_receives_overlays(tmp_path, tiny_datamodule):
     t = trainer(tmp_path, max_steps=2, logger=TensorBoardLogger(str(tmp_path), name="tb"), callbacks=[cb])
     t.fit(m, datamodule=tiny_datamodule)
     assert list((tmp_path / "tb").rglob("events.out.tfevents.*")) and cb.last_path.is_file()
+
+
+def test_skipped_steps_under_a_grad_scaler_neither_unscale_nor_step(tmp_path, tiny_datamodule):
+    # The fp16 GradScaler path that a GPU takes ("16-mixed"), run on the CPU with a CPU scaler: a skipped step
+    # must not leave the scaler half-way (unscaled without update), or the next step fails.
+    from lightning.pytorch.plugins.precision import MixedPrecision
+
+    class NaNEveryOtherBatch(Detector):
+        calls = 0
+
+        def logits(self, x):
+            out = x.mean(1, keepdim=True).clone()
+            type(self).calls += 1
+            if type(self).calls % 2 == 1:
+                out[0] = float("nan")
+            return out
+
+    m = DistillationModule(NaNEveryOtherBatch(), tiny(), student_init="scratch")
+    scaler = torch.amp.GradScaler("cpu")
+    t = L.Trainer(
+        accelerator="cpu",
+        max_steps=4,
+        limit_val_batches=0,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=str(tmp_path),
+        plugins=[MixedPrecision("16-mixed", "cpu", scaler=scaler)],
+    )
+    t.fit(m, datamodule=tiny_datamodule)
+    assert m.skipped_steps == 2
+    assert {int(s["step"]) for s in t.optimizers[0].state.values()} == {2}  # AdamW stepped on the 2 good batches

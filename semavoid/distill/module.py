@@ -13,7 +13,7 @@ from torch import Tensor
 from ..config import LossConfig, OptimConfig, loss_problems, section
 from ..data.augment import BatchAugment
 from ..detectors.base import Detector
-from ..errors import ConfigError
+from ..errors import ConfigError, DataError
 from ..losses import mask_probability_mass, masked_kl_per_image, mean_over_valid
 from .schedule import WarmupPlateau
 
@@ -107,6 +107,9 @@ class DistillationModule(L.LightningModule):
         # Plain counters, not buffers: DDP broadcasts buffers from rank 0, which would erase the other ranks' counts.
         self.excluded_images = 0
         self.nonfinite_images = 0
+        self.skipped_steps = 0
+        self._skips_in_a_row = 0
+        self._skip_window = False  # any micro-batch since the last optimizer step asked for a skip
         self._val_sum = torch.zeros(2, dtype=torch.float64)
 
     def train(self, mode: bool = True) -> DistillationModule:
@@ -146,9 +149,15 @@ class DistillationModule(L.LightningModule):
     def training_step(self, batch: dict, batch_idx: int) -> Tensor:
         loss, out = self._loss(batch)
         # Images without a target (all masked, NaN/inf teacher) are left out of the loss and counted: per process
-        # in the attributes, summed over processes in the logged per-epoch totals. A batch with none left gives a
-        # zero loss that still runs backward, so DDP stays in step.
+        # in the attributes, summed over processes in the logged per-epoch totals. Whether the optimizer step is
+        # skipped is decided from counts summed over every process, so all of them skip alike; the backward still
+        # runs (DDP's gradient all-reduce must happen on every process) and its gradients are dropped.
         excluded, nonfinite = (~out["valid"]).sum(), out["nonfinite"].sum()
+        counts = torch.stack([out["valid"].sum(), nonfinite]).float()
+        if self._trainer is not None:
+            counts = self.trainer.strategy.reduce(counts, reduce_op="sum")
+        skip_nonfinite = self.loss_cfg.nonfinite_teacher == "skip_step" and bool(counts[1] > 0)
+        self._skip_window |= bool(counts[0] == 0) or skip_nonfinite
         self.excluded_images += int(excluded)
         self.nonfinite_images += int(nonfinite)
         b = batch["image"].shape[0]
@@ -157,6 +166,34 @@ class DistillationModule(L.LightningModule):
         for name, value in (("excluded_images", excluded), ("nonfinite_images", nonfinite)):
             self.log(f"train/{name}", value.float(), on_step=False, on_epoch=True, reduce_fx="sum", sync_dist=True)
         return loss
+
+    def optimizer_step(self, epoch: int, batch_idx: int, optimizer: Any, optimizer_closure: Any = None) -> None:
+        def closure() -> Any:
+            result = optimizer_closure()
+            if self._skip_window:
+                # torch optimizers leave parameters without a gradient untouched (no weight decay, no moments),
+                # and a None result makes AMP's GradScaler neither unscale nor step
+                optimizer.zero_grad(set_to_none=True)
+                return None
+            return result
+
+        optimizer.step(closure=closure)
+        if self._skip_window:
+            self.skipped_steps += 1
+            self._skips_in_a_row += 1
+            if self._skips_in_a_row >= self.loss_cfg.max_skips_in_a_row:
+                raise DataError(
+                    f"{self._skips_in_a_row} optimizer steps in a row had no usable target (every image masked, or "
+                    "non-finite teacher logits): check the class masks (data.avoid, data.min_fraction) and the "
+                    "teacher's weights and precision. The last checkpoint is kept."
+                )
+        else:
+            self._skips_in_a_row = 0
+        self._skip_window = False
+
+    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+        # cumulative and identical on every process, so no reduction is needed
+        self.log("train/skipped_steps", float(self.skipped_steps), on_step=True, on_epoch=False)
 
     def validation_step(self, batch: dict, batch_idx: int) -> dict[str, Tensor]:
         images, mask = batch["image"], batch["mask"]
@@ -198,6 +235,7 @@ class DistillationModule(L.LightningModule):
         checkpoint["semavoid_counters"] = {
             "excluded_images": self.excluded_images,
             "nonfinite_images": self.nonfinite_images,
+            "skipped_steps": self.skipped_steps,
         }
         if not self.save_teacher:
             checkpoint["state_dict"] = {
@@ -208,6 +246,7 @@ class DistillationModule(L.LightningModule):
         counters = checkpoint.get("semavoid_counters", {})
         self.excluded_images = int(counters.get("excluded_images", 0))
         self.nonfinite_images = int(counters.get("nonfinite_images", 0))
+        self.skipped_steps = int(counters.get("skipped_steps", 0))
         state = checkpoint["state_dict"]
         if not any(k.startswith("teacher.") for k in state):
             state.update({f"teacher.{k}": v for k, v in self.teacher.state_dict().items()})

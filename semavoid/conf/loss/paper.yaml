@@ -1,3 +1,6 @@
 # Exactly the paper's loss: KL(masked-renormalised teacher || student), no extra terms.
 mass_weight: 0.0
 train_dilate: 0
+# NaN/inf teacher logits anywhere skip the optimizer step on every process (skip_image: drop just those images).
+nonfinite_teacher: skip_step
+max_skips_in_a_row: 100
