@@ -117,5 +117,5 @@ def test_cached_named_weights_load_offline(tmp_path, monkeypatch):
 
 
 def test_unknown_weight_name_lists_known_names():
-    with pytest.raises(MissingResourceError, match="known: demo-teacher"):
+    with pytest.raises(MissingResourceError, match="known: demo-student, demo-teacher"):
         build_detector({"name": "tiny_cnn", "weights": "nope"})

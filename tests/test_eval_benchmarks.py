@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from omegaconf import OmegaConf
 
+import semavoid.conf
 from semavoid.cli.evaluate import evaluate
 from semavoid.errors import ConfigError, DataError, MissingResourceError
 from semavoid.eval.registry import benchmark_config, get_benchmark
+from semavoid.features import build_features
 
 from .coco_fixture import write_tiny_coco
 from .conftest import compose_eval
@@ -24,6 +27,20 @@ def hpatches_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("hpatches")
     write_hpatches(root)
     return root
+
+
+FEATURES = sorted(p.stem for p in (Path(semavoid.conf.__file__).parent / "features").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name", FEATURES)
+def test_every_features_config_composes_and_builds_or_says_what_is_missing(name, tmp_path):
+    cfg = compose_eval(["+benchmark=hpatches", f"features={name}"], str(tmp_path))
+    spec = OmegaConf.to_container(cfg.features, resolve=True)
+    assert spec["max_keypoints"] == 5000
+    try:
+        build_features(spec)
+    except (MissingResourceError, ConfigError) as exc:  # DeDoDe weights are not downloadable here
+        assert "weights" in str(exc)
 
 
 @pytest.mark.parametrize("name", ["avoidance", "hpatches", "relpose"])
@@ -82,6 +99,12 @@ def test_cli_runs_hpatches_with_orb_and_reports_errors_in_one_line(hpatches_root
     )
     assert r.returncode == 2 and r.stderr.strip().startswith("semavoid-eval: error: HPatches not found")
     assert "Traceback" not in r.stderr
+    r = run_cli(
+        [*args, "compare=[sift,orb]", "features.max_keypoints=10", f"hydra.run.dir={out}3"],
+        tmp_path,
+        exe="semavoid-eval",
+    )
+    assert r.returncode == 2 and "compare ignores ['features=orb', 'features.max_keypoints=10']" in r.stderr
 
 
 def test_avoidance_on_the_demo_scenes_shows_the_demo_gap(tmp_path):
@@ -100,7 +123,7 @@ def test_avoidance_on_the_demo_scenes_shows_the_demo_gap(tmp_path):
 
 
 def test_avoidance_needs_the_budget_and_known_classes(tmp_path):
-    with pytest.raises(ConfigError, match="set features.max_keypoints=256"):
+    with pytest.raises(ConfigError, match="set benchmark.max_keypoints=256"):
         evaluate(compose_eval([*SYNTH, "features=demo_teacher", "features.max_keypoints=100"], str(tmp_path)))
     with pytest.raises(ConfigError, match="valid: .*person"):
         evaluate(compose_eval([*SYNTH, "benchmark.classes=[persn]"], str(tmp_path)))

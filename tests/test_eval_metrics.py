@@ -7,6 +7,7 @@ import json
 import h5py
 import numpy as np
 import pytest
+import torch
 from skimage import data as skdata
 
 from semavoid.errors import ConfigError
@@ -54,6 +55,9 @@ def test_pair_without_matches_is_an_infinite_error():
 def test_corner_error_is_the_mean_corner_distance():
     shift = np.array([[1.0, 0, 3.0], [0, 1.0, 4.0], [0, 0, 1.0]])  # every corner moves by 5 px
     assert corner_error(shift, np.eye(3), 100, 50) == pytest.approx(5.0)
+    # x2 zoom about (0,0): corner (W-1,0) moves W-1 px, (0,H-1) moves H-1, (W-1,H-1) moves their hypotenuse
+    zoom = np.diag([2.0, 2.0, 1.0])
+    assert corner_error(zoom, np.eye(3), 101, 51) == pytest.approx((100 + 50 + np.hypot(100, 50)) / 4)
 
 
 def test_mutual_nearest_neighbours_are_exact_and_cross_checked():
@@ -66,7 +70,7 @@ def test_mutual_nearest_neighbours_are_exact_and_cross_checked():
     # two queries sharing one nearest neighbour: only the mutual one survives
     a = np.array([[0.0, 0.1]], np.float32)
     assert mutual_nn_match(a, np.array([[0.0]], np.float32)).tolist() == [[0, 0]]
-    with pytest.raises(ValueError, match="no descriptor"):
+    with pytest.raises(ConfigError, match="no descriptor"):
         mutual_nn_match(np.zeros((0, 3)), np.zeros((0, 3)))
 
 
@@ -155,6 +159,25 @@ def test_cache_reuses_features_and_refuses_other_settings(tmp_path):
         assert len(cache.get("seq/1.ppm", lambda: image)) <= 60 and cache.extracted == 1
 
 
+def test_cache_re_extracts_when_the_source_or_the_sn_mask_changes(tmp_path):
+    image = skdata.camera()[:64, :64, None].repeat(3, 2)
+    method = build_features({"name": "sift", "max_keypoints": 30})
+    with FeatureCache(tmp_path / "a.h5", PlainExtractor(method)) as cache:
+        cache.get("x.png", lambda: image, {"source": "seed0"})
+        cache.get("x.png", lambda: image, {"source": "seed0"})
+        cache.get("x.png", lambda: image, {"source": "seed1"})  # another image under the same name
+        assert (cache.extracted, cache.reused) == (2, 1)
+    mask = np.zeros((64, 64), bool)
+    sn = SemanticFilter(method, GroundTruthMasker())
+    with FeatureCache(tmp_path / "b.h5", sn) as cache:
+        cache.get("x.png", lambda: image, {"mask": mask})
+        cache.get("x.png", lambda: image, {"mask": mask})
+        mask2 = mask.copy()
+        mask2[:32] = True  # another class avoided: the +SN features differ
+        cache.get("x.png", lambda: image, {"mask": mask2})
+        assert (cache.extracted, cache.reused) == (2, 1)
+
+
 def test_comparison_table_bolds_the_best_per_column():
     bench = BENCHMARKS["avoidance"] if "avoidance" in BENCHMARKS else get_benchmark("avoidance")
     table = comparison_table(bench, {"A": {"on_mask@10": 0.2}, "B": {"on_mask@10": 0.05}})
@@ -165,7 +188,6 @@ def test_comparison_table_bolds_the_best_per_column():
 
 
 def test_dedode_descriptor_loads_the_official_key_layout(tmp_path):
-    import torch
 
     from semavoid.features.descriptors import _DeDoDeNet
 
@@ -180,5 +202,22 @@ def test_dedode_descriptor_loads_the_official_key_layout(tmp_path):
     f = build_features(spec).extract(skdata.astronaut()[:60, :70])  # 60x70: not a multiple of 8, padded inside
     assert f.descriptors.shape == (256, 40)
     assert np.allclose(np.linalg.norm(f.descriptors, axis=0), 1, atol=1e-4)
+
+    # the sampling position: a network whose "descriptor" is its pixel position (x + 1, y + 1)
+    class Ramp(torch.nn.Module):
+        def forward(self, x):
+            h, w = x.shape[-2:]
+            yy, xx = torch.meshgrid(
+                torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij"
+            )
+            return torch.stack([xx + 1, yy + 1])[None]
+
+    from semavoid.features.descriptors import DeDoDeDescriptor
+
+    desc = DeDoDeDescriptor(str(tmp_path / "dedode_descriptor_B.pth"), kind="B")
+    desc.model.net = Ramp()
+    kp = np.array([[3.0, 7.0], [20.0, 5.0], [0.0, 0.0]], np.float32)
+    d, kept = desc.describe(skdata.astronaut()[:30, :40], kp)
+    assert kept.all() and np.allclose(d[0] / d[1], (kp[:, 0] + 1) / (kp[:, 1] + 1), atol=1e-5)
     with pytest.raises(ConfigError, match="kind must be 'B' or 'G'"):
         build_features({**spec, "descriptor": {"name": "dedode", "weights": str(tmp_path / "x.pth")}})

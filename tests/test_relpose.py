@@ -22,7 +22,8 @@ from semavoid.eval.pose import (
     translation_error_deg,
 )
 from semavoid.eval.registry import BENCHMARKS
-from semavoid.eval.relpose_data import read_imc_pairs, read_pairs_file, read_trajectory_pairs
+from semavoid.eval.relpose_data import read_imc_pairs, read_pairs_file
+from semavoid.eval.trajectory import read_trajectory_pairs
 from semavoid.features import Features
 
 K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
@@ -269,3 +270,17 @@ def test_run_relpose_end_to_end(tmp_path):
     conf.max_pairs = 2
     res = run_relpose(FeatureCache(None, extractor), conf, tmp_path / "out")
     assert [r["name0"] + r["name1"] for r in res.rows] == ["seq/im0.pngseq/im1.png", "seq/im0.pngseq/im2.png"]
+
+
+def test_invalid_ground_truth_geometry_is_a_clear_error():
+    from semavoid.errors import DataError
+    from semavoid.eval.relpose_data import PosePair
+
+    K, R, t = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]), np.eye(3), np.array([1.0, 0, 0])
+    PosePair("a", "b", Path("a"), Path("b"), K, K, R, t)
+    with pytest.raises(DataError, match="fx, fy > 0"):
+        PosePair("a", "b", Path("a"), Path("b"), np.zeros((3, 3)), K, R, t)
+    with pytest.raises(DataError, match="not a rotation"):
+        PosePair("a", "b", Path("a"), Path("b"), K, K, 2 * R, t)
+    with pytest.raises(DataError, match="finite"):
+        PosePair("a", "b", Path("a"), Path("b"), K, K, R, np.array([np.nan, 0, 0]))

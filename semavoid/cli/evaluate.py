@@ -72,7 +72,25 @@ def _label(features: DictConfig, fallback: str, sn: bool) -> str:
 def _run_one(bench: Benchmark, conf: Any, extractor: Any, out_dir: Path, cache_mode: str) -> BenchmarkResult:
     ensure_writable(out_dir)
     with FeatureCache(out_dir / "features.h5", extractor, mode=cache_mode) as cache:
-        return bench.run(cache, conf, out_dir)
+        result = bench.run(cache, conf, out_dir)
+    result.info["features"] = extractor.identity()
+    return result
+
+
+def _check_compare_overrides() -> None:
+    """``features...`` overrides would silently not apply to the compared methods: refuse them."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        task = list(HydraConfig.get().overrides.task)
+    except ValueError:  # composed outside a Hydra run (tests, notebooks): nothing was overridden on a command line
+        return
+    bad = [o for o in task if o.lstrip("+~").split("=")[0].split(".")[0] == "features"]
+    if bad:
+        raise ConfigError(
+            f"compare ignores {bad}: every compared method uses its own conf/features file. Set the budget of all of "
+            "them with benchmark.max_keypoints=N, or list the path of an edited features .yaml in compare"
+        )
 
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
@@ -93,6 +111,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         print(comparison_table(bench, {label: flat}))
         print(f"wrote {out_dir / 'results.json'}, items.csv and {', '.join(f'{c}.png' for c in result.curves)}")
         return {label: flat}
+    _check_compare_overrides()
     results: dict[str, BenchmarkResult] = {}
     flats: dict[str, Any] = {}
     for entry in cfg.compare:

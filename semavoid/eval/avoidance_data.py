@@ -124,7 +124,14 @@ def synthetic_records(
         _, labels = render_scene(seed_i, scene)
         mask = masks({"labels": labels, "height": size, "width": size})
         if mask.mean() >= min_fraction:
-            records.append({"name": f"test_{i:06d}.png", "render": _renderer(seed_i, scene), "mask": mask})
+            records.append(
+                {
+                    "name": f"test_{i:06d}.png",
+                    "render": _renderer(seed_i, scene),
+                    "mask": mask,
+                    "source": f"synthetic:{seed_i}:{scene}",
+                }
+            )
     return records, num_images
 
 

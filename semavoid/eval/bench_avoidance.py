@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import ConfigError, DataError, MissingResourceError
 from .avoidance_data import coco_records, synthetic_records, voc_records
 from .cache import FeatureCache
-from .images import load_rgb
+from .images import file_source, load_rgb
 from .registry import BenchmarkResult, register_benchmark
 
 log = logging.getLogger("semavoid.eval")
@@ -84,7 +84,7 @@ def run_avoidance(cache: FeatureCache, conf: AvoidanceConfig, out_dir: Path) -> 
     if budget < ks[-1]:
         raise ConfigError(
             f"the feature method extracts at most {budget} keypoints but benchmark.ks goes up to {ks[-1]}; "
-            f"set features.max_keypoints={ks[-1]}"
+            f"set benchmark.max_keypoints={ks[-1]} (or features.max_keypoints={ks[-1]} for a single method)"
         )
     records, seen = _records(conf)
     if conf.max_images is not None:
@@ -97,13 +97,18 @@ def run_avoidance(cache: FeatureCache, conf: AvoidanceConfig, out_dir: Path) -> 
     rows, skipped = [], []
     for rec in records:
         load = rec["render"] if "render" in rec else (lambda p=rec["path"]: load_rgb(p))
+        source = rec.get("source") or file_source(rec["path"])
+        mask = rec["mask"]
         try:
-            feats = cache.get(rec["name"], load, {"mask": rec["mask"]})
+            feats = cache.get(rec["name"], load, {"mask": mask, "source": source})
+            if cache.image_size(rec["name"]) not in (None, (mask.shape[1], mask.shape[0])):
+                raise DataError(
+                    f"its mask is {mask.shape[1]}x{mask.shape[0]}, the image {cache.image_size(rec['name'])}"
+                )
         except (DataError, MissingResourceError) as exc:  # counted and reported, like a bad image in training
             log.warning("avoidance: skipping %s: %s", rec["name"], exc)
             skipped.append(rec["name"])
             continue
-        mask = rec["mask"]
         row: dict = {"image": rec["name"], "class_fraction": float(mask.mean())}
         for k in ks:
             top = feats.top(min(k, mask.size))

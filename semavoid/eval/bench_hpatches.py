@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import ConfigError, DataError, MissingResourceError
 from .cache import FeatureCache
 from .homography import corner_error, estimate_homography, match_accuracy, reprojection_errors
-from .images import load_rgb
+from .images import file_source, load_rgb
 from .matching import mutual_nn_match
 from .registry import BenchmarkResult, register_benchmark
 
@@ -87,11 +87,11 @@ def run_hpatches(cache: FeatureCache, conf: HPatchesConfig, out_dir: Path) -> Be
     rows, acc_curves, corner = [], [], []
     for seq in seqs:
         p0 = _image(root, seq, 1)
-        f0 = cache.get(f"{seq}/{p0.name}", lambda p=p0: load_rgb(p))
+        f0 = cache.get(f"{seq}/{p0.name}", lambda p=p0: load_rgb(p), {"source": file_source(p0)})
         w, h = _size(cache, f"{seq}/{p0.name}", p0)
         for k in range(2, 7):
             pk = _image(root, seq, k)
-            fk = cache.get(f"{seq}/{pk.name}", lambda p=pk: load_rgb(p))
+            fk = cache.get(f"{seq}/{pk.name}", lambda p=pk: load_rgb(p), {"source": file_source(pk)})
             H = read_homography(root / seq / f"H_1_{k}")
             m = mutual_nn_match(f0.descriptors, fk.descriptors, metric)
             kp0, kpk = f0.keypoints[m[:, 0]], fk.keypoints[m[:, 1]]

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .cache import FeatureCache
-from .images import load_rgb
+from .images import file_source, load_rgb
 from .matching import mutual_nn_match
 from .pose import (
     accuracy_at,
@@ -26,7 +26,8 @@ from .pose import (
     translation_error_deg,
 )
 from .registry import BenchmarkResult, register_benchmark
-from .relpose_data import PosePair, read_imc_pairs, read_pairs_file, read_trajectory_pairs
+from .relpose_data import PosePair, read_imc_pairs, read_pairs_file
+from .trajectory import read_trajectory_pairs
 
 log = logging.getLogger("semavoid.eval")
 
@@ -54,6 +55,7 @@ class RelPoseConfig:
         ransac_threshold: inlier threshold in pixels.
         ransac_confidence, ransac_max_iters: MAGSAC++ settings.
         thresholds: degrees at which ``acc@t`` is reported.
+        imc_pairs: ``covisible`` (the pairs of ``keys-th-0.1.npy``, as IMC-2021 scores) or ``all`` image pairs.
         max_keypoints: the budget of every feature method (2000 as the paper on Wild-SLAM; 8000 for IMC).
     """
 
@@ -72,9 +74,12 @@ class RelPoseConfig:
     ransac_max_iters: int = 10000
     thresholds: list[float] = field(default_factory=lambda: [1.0, 5.0, 10.0])
     max_keypoints: int = 2000
+    imc_pairs: str = "covisible"
 
 
 def _check(conf: RelPoseConfig) -> None:
+    if conf.imc_pairs not in ("covisible", "all"):
+        raise ConfigError(f"imc_pairs must be covisible or all, got {conf.imc_pairs!r}")
     if conf.format not in FORMATS:
         raise ConfigError(f"relpose format must be one of {FORMATS}, got {conf.format!r}")
     if conf.max_pairs is not None and conf.max_pairs < 1:
@@ -96,7 +101,8 @@ def read_relpose_pairs(conf: RelPoseConfig) -> list[PosePair]:
     """The pairs ``conf`` describes (all readers' checks apply), subsampled to ``max_pairs``."""
     _check(conf)
     if conf.format == "imc":
-        pairs = read_imc_pairs(conf.root, list(conf.scenes) if conf.scenes is not None else None)
+        scenes = list(conf.scenes) if conf.scenes is not None else None
+        pairs = read_imc_pairs(conf.root, scenes, all_pairs=conf.imc_pairs == "all")
     elif conf.format == "pairs":
         pairs = read_pairs_file(conf.pairs_file, conf.images)
     else:
@@ -119,7 +125,7 @@ def _median(values: list[float]) -> float:
     RelPoseConfig,
     x_label="threshold (deg)",
     lower_is_better=("mre", "mte"),
-    table_keys=("maa@10", "acc@", "mre", "mte"),
+    table_keys=("maa@", "acc@", "mre", "mte"),
 )
 def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> BenchmarkResult:
     """Relative-pose accuracy of the cached extractor's features on the pairs of ``conf``.
@@ -135,8 +141,8 @@ def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> Benc
     failed = 0
     start = time.monotonic()
     for i, pair in enumerate(pairs):
-        f0 = cache.get(pair.name0, partial(load_rgb, pair.path0))
-        f1 = cache.get(pair.name1, partial(load_rgb, pair.path1))
+        f0 = cache.get(pair.name0, partial(load_rgb, pair.path0), {"source": file_source(pair.path0)})
+        f1 = cache.get(pair.name1, partial(load_rgb, pair.path1), {"source": file_source(pair.path1)})
         matches = mutual_nn_match(f0.descriptors, f1.descriptors, metric)
         est = estimate_relative_pose(
             f0.keypoints[matches[:, 0]],
@@ -171,7 +177,8 @@ def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> Benc
             log.info("relpose: %d/%d pairs, %.1f s", i + 1, len(pairs), time.monotonic() - start)
 
     errors = [r["err"] for r in rows]
-    metrics: dict[str, float] = {"maa@10": mean_average_accuracy(errors, 10)}
+    # mAA@T = mean accuracy over 1..T degrees (the paper's Wild-SLAM table reports T = 1, 5, 10)
+    metrics: dict[str, float] = {f"maa@{m}": mean_average_accuracy(errors, m) for m in (1, 5, 10)}
     for t, acc in accuracy_at(errors, conf.thresholds).items():
         metrics[f"acc@{t:g}"] = acc
     metrics["mre"] = _median([r["err_R"] for r in rows])
@@ -179,8 +186,12 @@ def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> Benc
     metrics["pairs"] = float(len(rows))
     metrics["failed"] = float(failed)
     if conf.format == "imc":
-        for scene in sorted({r["scene"] for r in rows}):
+        scenes = sorted({r["scene"] for r in rows})
+        for scene in scenes:
             metrics[f"maa@10/{scene}"] = mean_average_accuracy([r["err"] for r in rows if r["scene"] == scene], 10)
+        # IMC averages the per-scene mAA; the mean over all pairs is kept as maa@10/pooled
+        metrics["maa@10/pooled"] = metrics["maa@10"]
+        metrics["maa@10"] = float(np.mean([metrics[f"maa@10/{s}"] for s in scenes]))
     xs = [float(t) for t in range(1, 11)]
     curve = accuracy_at(errors, xs)
     info = {

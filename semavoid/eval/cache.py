@@ -9,6 +9,7 @@ killed mid-write redoes that one image and keeps the rest.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 from collections.abc import Callable, Mapping
@@ -77,14 +78,31 @@ class FeatureCache:
         self._file = f
         return f
 
+    def _source_key(self, record: Mapping[str, Any]) -> str:
+        key = str(record.get("source", ""))
+        if getattr(self.extractor, "uses_masks", False) and "mask" in record:
+            m = record["mask"]
+            m = np.asarray(m() if callable(m) else m, bool)
+            key += f"|mask:{m.shape}:{hashlib.sha1(np.packbits(m).tobytes()).hexdigest()}"
+        return key
+
     def get(self, name: str, load_image: Callable[[], np.ndarray], record: Mapping[str, Any] | None = None) -> Features:
-        """Features of image ``name``; ``load_image()`` (``(H,W,3)`` uint8 RGB) is called only on a miss."""
+        """Features of image ``name``; ``load_image()`` (``(H,W,3)`` uint8 RGB) is called only on a miss.
+
+        ``record["source"]`` (e.g. the file's path, size and mtime, or a render seed) is stored with the features;
+        when it changes (another dataset under the same names, an edited file) the image is extracted again. For
+        an extractor with ``uses_masks`` (the +SN filter) the mask's digest is part of it.
+        """
+        record = dict(record or {})
+        source = self._source_key(record)
         f = self._open()
         if f is not None and name in f and f[name].attrs.get(_DONE, False):
-            self.reused += 1
-            return read_features(f[name])
+            if f[name].attrs.get("semavoid_source", "") == source:
+                self.reused += 1
+                return read_features(f[name])
+            log.info("features of %s were extracted from another source; extracting again", name)
         image = load_image()
-        feats = self.extractor(image, {"name": name, **(record or {})})
+        feats = self.extractor(image, {"name": name, **record})
         self.extracted += 1
         self._sizes[name] = (image.shape[1], image.shape[0])
         if f is not None:
@@ -95,6 +113,7 @@ class FeatureCache:
             g.create_dataset("scores", data=feats.scores)
             g.create_dataset("descriptors", data=feats.descriptors)
             g.attrs["image_size"] = np.array([image.shape[1], image.shape[0]])
+            g.attrs["semavoid_source"] = source
             g.attrs[_DONE] = True
             f.flush()
         return feats

@@ -9,7 +9,17 @@ import numpy as np
 from ..data.coco import read_rgb
 from ..errors import DataError, MissingResourceError
 
-__all__ = ["load_rgb"]
+__all__ = ["load_rgb", "file_source"]
+
+
+def file_source(path: str | Path) -> str:
+    """What identifies an image file's content for the feature cache: resolved path, size and mtime."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return str(p)
+    return f"{p.resolve()}:{st.st_size}:{st.st_mtime_ns}"
 
 
 def load_rgb(path: str | Path) -> np.ndarray:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..errors import ConfigError
+
 __all__ = ["mutual_nn_match"]
 
 _BLOCK = 4096
@@ -36,7 +38,10 @@ def mutual_nn_match(desc0: np.ndarray, desc1: np.ndarray, metric: str = "l2") ->
     if desc0.ndim != 2 or desc1.ndim != 2 or desc0.shape[0] != desc1.shape[0]:
         raise ValueError(f"descriptors must be (D,N0) and (D,N1) with the same D, got {desc0.shape}, {desc1.shape}")
     if desc0.shape[0] == 0:
-        raise ValueError("the feature method has no descriptor (D=0); matching benchmarks need one")
+        raise ConfigError(
+            "the feature method has no descriptor (D=0); matching benchmarks need one, e.g. "
+            "features.descriptor='{name: sift}' or '{name: dedode, weights: B-upright}'"
+        )
     if desc0.shape[1] == 0 or desc1.shape[1] == 0:
         return np.zeros((0, 2), np.int64)
     t0 = torch.from_numpy(np.ascontiguousarray(desc0))

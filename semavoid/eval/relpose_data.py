@@ -14,11 +14,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..errors import ConfigError, DataError, MissingResourceError
+from ..errors import DataError, MissingResourceError
 
 log = logging.getLogger("semavoid.eval")
 
-__all__ = ["PosePair", "read_imc_pairs", "read_pairs_file", "read_trajectory_pairs", "quaternion_to_matrix"]
+__all__ = ["PosePair", "read_imc_pairs", "read_pairs_file", "IMAGE_EXTS", "no_pairs"]
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".ppm", ".bmp", ".tif", ".tiff")
 IMC_LAYOUT = (
@@ -50,8 +50,22 @@ class PosePair:
     t: np.ndarray
     scene: str = ""
 
+    def __post_init__(self) -> None:
+        where = f"pair {self.name0} - {self.name1}"
+        for name, K in (("K0", self.K0), ("K1", self.K1)):
+            K = np.asarray(K, np.float64)
+            if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+                raise DataError(f"{where}: {name} must be a finite 3x3 matrix with fx, fy > 0, got {K.tolist()}")
+            if not np.allclose(K[2], [0, 0, 1]):
+                raise DataError(f"{where}: the last row of {name} must be [0, 0, 1], got {K[2].tolist()}")
+        R, t = np.asarray(self.R, np.float64), np.asarray(self.t, np.float64).reshape(-1)
+        if R.shape != (3, 3) or not np.isfinite(R).all() or not np.allclose(R @ R.T, np.eye(3), atol=1e-4):
+            raise DataError(f"{where}: the ground-truth R is not a rotation matrix: {R.tolist()}")
+        if t.shape != (3,) or not np.isfinite(t).all():
+            raise DataError(f"{where}: the ground-truth t must be 3 finite values, got {t.tolist()}")
 
-def _no_pairs(where: str) -> DataError:
+
+def no_pairs(where: str) -> DataError:
     return DataError(f"no image pairs found in {where}; check the files and the filters (gap, min_baseline)")
 
 
@@ -90,12 +104,13 @@ def _imc_keys(path: Path, stems: set[str]) -> list[tuple[str, str]]:
     return pairs
 
 
-def read_imc_pairs(root: str | Path, scenes: list[str] | None = None) -> list[PosePair]:
+def read_imc_pairs(root: str | Path, scenes: list[str] | None = None, all_pairs: bool = False) -> list[PosePair]:
     """Pairs of IMC-2021 Phototourism scenes (layout in ``IMC_LAYOUT``).
 
     Args:
         root: the folder holding one sub-folder per scene.
         scenes: scene names; None = every sub-folder with a ``set_100``.
+        all_pairs: every image pair even where the covisibility key file exists.
 
     Returns:
         the pairs of ``new-vis-pairs/keys-th-0.1.npy``, or all image pairs of a scene without that file.
@@ -114,7 +129,7 @@ def read_imc_pairs(root: str | Path, scenes: list[str] | None = None) -> list[Po
             raise MissingResourceError(f"IMC scene images not found: {base / 'images'}. Expected layout: {IMC_LAYOUT}")
         images = {p.stem: p for p in sorted((base / "images").iterdir()) if p.suffix.lower() in IMAGE_EXTS}
         keys = base / "new-vis-pairs" / "keys-th-0.1.npy"
-        if keys.is_file():
+        if keys.is_file() and not all_pairs:
             pairs = _imc_keys(keys, set(images))
         else:
             log.info("%s: no %s, using all %d image pairs", scene, keys.name, len(images) * (len(images) - 1) // 2)
@@ -130,7 +145,7 @@ def read_imc_pairs(root: str | Path, scenes: list[str] | None = None) -> list[Po
             p0, p1 = images[s0], images[s1]
             out.append(PosePair(f"{scene}/{p0.name}", f"{scene}/{p1.name}", p0, p1, K0, K1, R, T1 - R @ T0, scene))
     if not out:
-        raise _no_pairs(str(root))
+        raise no_pairs(str(root))
     return out
 
 
@@ -172,122 +187,10 @@ def read_pairs_file(pairs_file: str | Path, images: str | Path) -> list[PosePair
         scene = Path(tok[0]).parent.as_posix()
         out.append(PosePair(tok[0], tok[1], path0, path1, K0, K1, T[:3, :3], T[:3, 3].copy(), scene))
     if not out:
-        raise _no_pairs(str(pairs_file))
+        raise no_pairs(str(pairs_file))
     missing = sorted({str(p) for pair in out for p in (pair.path0, pair.path1) if not p.is_file()})
     if missing:
         raise MissingResourceError(
             f"{len(missing)} image(s) named in {pairs_file} not found under {images}, e.g. {missing[0]}; set images=..."
         )
-    return out
-
-
-# --- frame folder + TUM trajectory -----------------------------------------------------------------------------
-
-
-def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    """``(4,)`` quaternion ``(qx, qy, qz, qw)`` (TUM order) -> ``(3,3)`` rotation matrix."""
-    q = np.asarray(q, np.float64)
-    n = np.linalg.norm(q)
-    if n < 1e-12:
-        raise DataError("zero quaternion in the trajectory")
-    x, y, z, w = q / n
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """``(F,)`` timestamps and ``(F,4,4)`` camera-to-world poses of a TUM trajectory file."""
-    stamps, poses = [], []
-    for no, line in enumerate(path.read_text().splitlines(), 1):
-        tok = line.split()
-        if not tok or tok[0].startswith("#"):
-            continue
-        try:
-            v = [float(x) for x in tok]
-        except ValueError:
-            raise DataError(f"{path}:{no}: non-numeric value (TUM format: timestamp tx ty tz qx qy qz qw)") from None
-        if len(v) != 8:
-            raise DataError(f"{path}:{no}: expected 8 values (timestamp tx ty tz qx qy qz qw), got {len(v)}")
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = quaternion_to_matrix(np.array(v[4:])), v[1:4]
-        stamps.append(v[0])
-        poses.append(T)
-    if not poses:
-        raise DataError(f"{path}: no poses (TUM format: timestamp tx ty tz qx qy qz qw per line)")
-    return np.array(stamps), np.stack(poses)
-
-
-def _match_frames(frames: list[Path], stamps: np.ndarray, poses: np.ndarray, tol: float, traj: Path) -> list:
-    """``[(frame, T_wc (4,4))]``: by index when the counts agree, else by numeric file stem == timestamp."""
-    if len(frames) == len(stamps):
-        return list(zip(frames, poses))
-    out = []
-    for f in frames:
-        try:
-            ts = float(f.stem)
-        except ValueError:
-            continue
-        i = int(np.argmin(np.abs(stamps - ts)))
-        if abs(stamps[i] - ts) <= tol:
-            out.append((f, poses[i]))
-    if len(out) < 2:
-        raise DataError(
-            f"{len(frames)} frames but {len(stamps)} poses in {traj}, and only {len(out)} frame(s) have a numeric "
-            f"file name within {tol} s of a timestamp; give one pose per frame, or name frames by their timestamp"
-        )
-    log.info("trajectory: matched %d of %d frames to poses by timestamp", len(out), len(frames))
-    return out
-
-
-def read_trajectory_pairs(
-    frames: str | Path,
-    trajectory: str | Path,
-    intrinsics: list[float] | None,
-    gap: int = 30,
-    min_baseline: float = 0.10,
-    tolerance: float = 0.02,
-) -> list[PosePair]:
-    """Pairs ``(i, i + gap)`` of a frame folder (sorted by file name) with a TUM camera-to-world trajectory.
-
-    Args:
-        frames: the image folder.
-        trajectory: ``timestamp tx ty tz qx qy qz qw`` per line (camera-to-world, ``#`` lines skipped).
-        intrinsics: ``[fx, fy, cx, cy]`` in pixels, shared by all frames.
-        gap: frame offset of a pair.
-        min_baseline: pairs whose camera centres are closer (trajectory units, usually metres) are dropped.
-        tolerance: seconds, when frames are matched to poses by timestamp.
-    """
-    frames, trajectory = Path(frames), Path(trajectory)
-    if intrinsics is None or len(intrinsics) != 4:
-        raise ConfigError(f"the trajectory format needs intrinsics=[fx, fy, cx, cy] (pixels), got {intrinsics}")
-    if int(gap) < 1 or min_baseline < 0:
-        raise ConfigError(f"gap must be >= 1 and min_baseline >= 0, got gap={gap}, min_baseline={min_baseline}")
-    if not frames.is_dir():
-        raise MissingResourceError(f"frame folder not found: {frames}; set root=<folder of the sequence's images>")
-    if not trajectory.is_file():
-        raise MissingResourceError(
-            f"trajectory file not found: {trajectory}; set trajectory=<TUM file: timestamp tx ty tz qx qy qz qw>"
-        )
-    files = sorted(p for p in frames.iterdir() if p.suffix.lower() in IMAGE_EXTS)
-    if not files:
-        raise MissingResourceError(f"no images ({', '.join(IMAGE_EXTS)}) in the frame folder {frames}")
-    stamps, poses = _read_tum(trajectory)
-    matched = _match_frames(files, stamps, poses, tolerance, trajectory)
-    fx, fy, cx, cy = (float(v) for v in intrinsics)
-    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]])
-    out: list[PosePair] = []
-    for i in range(len(matched) - int(gap)):
-        (f0, T_wc0), (f1, T_wc1) = matched[i], matched[i + int(gap)]
-        if np.linalg.norm(T_wc0[:3, 3] - T_wc1[:3, 3]) < min_baseline:
-            continue
-        T = np.linalg.inv(T_wc1) @ T_wc0  # camera 0 -> world -> camera 1
-        name0, name1 = f"{frames.name}/{f0.name}", f"{frames.name}/{f1.name}"
-        out.append(PosePair(name0, name1, f0, f1, K, K.copy(), T[:3, :3], T[:3, 3].copy(), frames.name))
-    if not out:
-        raise _no_pairs(f"{frames} ({len(matched)} frames, gap={gap}, min_baseline={min_baseline})")
     return out

@@ -9,9 +9,10 @@ import numpy as np
 import torch
 
 from ..detectors import build_detector
+from ..errors import ConfigError
 from ..keypoints import select_keypoints
 from .base import FeatureMethod, Features, register_features
-from .descriptors import build_descriptor
+from .descriptors import build_descriptor, state_sha1
 
 __all__ = ["DetectorFeatures"]
 
@@ -42,9 +43,12 @@ class DetectorFeatures(FeatureMethod):
     ):
         super().__init__(max_keypoints)
         self.detector_spec = dict(detector)
+        if str(self.detector_spec.get("weights")) == "???":
+            raise ConfigError("set the detector's weights: features.detector.weights=<student.pt or checkpoint>")
         self.device = torch.device(device)
         self.detector = build_detector(self.detector_spec).eval().to(self.device)
-        self.descriptor = build_descriptor(descriptor)
+        self.descriptor = build_descriptor(descriptor, device=device)
+        self._weights_sha1 = state_sha1(self.detector)
         self.nms, self.border = int(nms), int(border)
 
     @torch.no_grad()
@@ -54,11 +58,13 @@ class DetectorFeatures(FeatureMethod):
         kp, sc = select_keypoints(self.detector(x), self.max_keypoints, nms=self.nms, border=self.border, exclude=ex)
         ok = torch.isfinite(sc[0])
         kp, sc = kp[0][ok].cpu().numpy(), sc[0][ok].cpu().numpy()
-        return Features(kp.astype(np.float32), sc.astype(np.float32), self.descriptor.describe(image, kp))
+        desc, kept = self.descriptor.describe(image, kp)
+        return Features(kp[kept].astype(np.float32), sc[kept].astype(np.float32), np.ascontiguousarray(desc[:, kept]))
 
     def identity(self) -> dict[str, Any]:
         return super().identity() | {
             "detector": {k: str(v) for k, v in self.detector_spec.items()},
+            "weights_sha1": self._weights_sha1,
             "descriptor": self.descriptor.identity(),
             "nms": self.nms,
             "border": self.border,

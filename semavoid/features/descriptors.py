@@ -3,6 +3,7 @@ keypoints (no weights), or none (detection-only benchmarks such as avoidance).""
 
 from __future__ import annotations
 
+import hashlib
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -20,16 +21,20 @@ from ..errors import ConfigError
 from .base import check_kwargs
 from .opencv import sift_descriptors
 
-__all__ = ["Descriptor", "DeDoDeDescriptor", "SiftDescriptor", "NoDescriptor", "build_descriptor"]
+__all__ = ["Descriptor", "DeDoDeDescriptor", "SiftDescriptor", "NoDescriptor", "build_descriptor", "state_sha1"]
 
 
 class Descriptor(ABC):
-    """``describe(image (H,W,3) uint8, keypoints (N,2) xy) -> (D,N)`` descriptors (L2-comparable, float32)."""
+    """``describe(image (H,W,3) uint8, keypoints (N,2) xy) -> ((D,N) float32 L2-comparable, kept bool (N,))``.
+
+    ``kept`` is False for keypoints the descriptor could not describe (they are dropped, never given a dummy
+    descriptor that would match other dummies).
+    """
 
     dim: int
 
     @abstractmethod
-    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray: ...
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
     def identity(self) -> dict[str, Any]:
         return {"class": type(self).__qualname__}
@@ -40,8 +45,8 @@ class NoDescriptor(Descriptor):
 
     dim = 0
 
-    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
-        return np.zeros((0, len(keypoints)), np.float32)
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros((0, len(keypoints)), np.float32), np.ones(len(keypoints), bool)
 
 
 class SiftDescriptor(Descriptor):
@@ -56,8 +61,8 @@ class SiftDescriptor(Descriptor):
     def __init__(self, size: float = 12.0):
         self.size = float(size)
 
-    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
-        return sift_descriptors(image, keypoints, self.size)[0]
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return sift_descriptors(image, keypoints, self.size)
 
     def identity(self) -> dict[str, Any]:
         return super().identity() | {"size": self.size}
@@ -98,7 +103,7 @@ class DeDoDeDescriptor(Descriptor):
         self._multiple = 14 if kind == "G" else 8
 
     @torch.no_grad()
-    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h, w = image.shape[:2]
         x = torch.from_numpy(image).to(self.device).permute(2, 0, 1)[None].float() / 255
         mean = torch.tensor(IMAGENET_MEAN, device=self.device).view(1, 3, 1, 1)
@@ -111,21 +116,33 @@ class DeDoDeDescriptor(Descriptor):
         grid = torch.stack([(kp[:, 0] + 0.5) / w, (kp[:, 1] + 0.5) / h], -1) * 2 - 1
         d = F.grid_sample(dense, grid[None, None], mode="bilinear", align_corners=False)[0, :, 0]
         self.dim = d.shape[0]
-        return F.normalize(d, dim=0).cpu().numpy()
+        return F.normalize(d, dim=0).cpu().numpy(), np.ones(len(keypoints), bool)
 
     def identity(self) -> dict[str, Any]:
-        return super().identity() | {"kind": self.kind, "weights": self.weights}
+        return super().identity() | {"kind": self.kind, "weights": self.weights, "sha1": state_sha1(self.model)}
 
 
 _DESCRIPTORS: dict[str, type[Descriptor]] = {"none": NoDescriptor, "sift": SiftDescriptor, "dedode": DeDoDeDescriptor}
 
 
-def build_descriptor(spec: Mapping[str, Any] | None) -> Descriptor:
-    """``{name: none|sift|dedode, **options}``; ``None`` means no descriptor."""
+def state_sha1(module: nn.Module) -> str:
+    """Digest of a module's weights, so cached features notice retrained weights saved under the same file name."""
+    h = hashlib.sha1()
+    for k, v in sorted(module.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.detach().cpu().reshape(-1).contiguous().view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+def build_descriptor(spec: Mapping[str, Any] | None, device: str = "cpu") -> Descriptor:
+    """``{name: none|sift|dedode, **options}``; ``None`` means no descriptor. ``device`` is the default for
+    descriptors that run a network."""
     if spec is None:
         return NoDescriptor()
     kwargs = dict(spec)
     name = kwargs.pop("name", None)
+    if name == "dedode":
+        kwargs.setdefault("device", device)
     if name not in _DESCRIPTORS:
         raise ConfigError(f"unknown descriptor {name!r}; valid: {sorted(_DESCRIPTORS)}")
     check_kwargs(_DESCRIPTORS[name], kwargs, "descriptor")

@@ -60,6 +60,8 @@ class SemanticFilter:
         masker: :class:`GroundTruthMasker`, or a :class:`~semavoid.masks.MaskSource`.
     """
 
+    uses_masks = True  # the cache keys its entries on the mask too
+
     def __init__(self, method: FeatureMethod, masker: GroundTruthMasker | MaskSource):
         self.method, self.masker = method, masker
         self.max_keypoints = method.max_keypoints

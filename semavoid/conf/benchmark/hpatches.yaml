@@ -33,5 +33,5 @@ thresholds: [1, 3, 5]
 magsac_threshold: 3.0
 magsac_confidence: 0.9999
 magsac_max_iters: 10000
-# budget of every feature method in this benchmark (override with features.max_keypoints=N)
+# budget of every feature method here: benchmark.max_keypoints=N (also in compare), or features.max_keypoints=N
 max_keypoints: 5000

@@ -20,5 +20,7 @@ ransac_threshold: 1.0
 ransac_confidence: 0.99999
 ransac_max_iters: 10000
 thresholds: [1, 5, 10]
-# 2000 as the paper on Wild-SLAM; the IMC protocol uses 8000 (features.max_keypoints=8000)
+# 2000 as the paper on Wild-SLAM; the IMC protocol uses 8000 (benchmark.max_keypoints=8000)
 max_keypoints: 2000
+# imc: covisible = the pairs of keys-th-0.1.npy (IMC-2021's scored pairs); all = every image pair of a scene
+imc_pairs: covisible

@@ -1,9 +1,13 @@
 # A trained Misanthrope student (semavoid +recipe=misanthrope_dedode) with the unchanged DeDoDe-B descriptor.
-# Set features.detector.weights=<run>/student.pt (or a checkpoint) — there is no published file to download.
+# Set features.detector.weights=<run>/student.pt (or a checkpoint): there is no published file to download.
 name: detector
 label: Misanthrope
-detector: {name: dedode_l, weights: ???}
-descriptor: {name: dedode, weights: B-upright}
+detector:
+  name: dedode_l
+  weights: ???
+descriptor:
+  name: dedode
+  weights: B-upright
 max_keypoints: ${oc.select:benchmark.max_keypoints,2048}
 nms: 3
 device: cpu
