@@ -2,11 +2,16 @@
 
 Data flow: mask sources (``semavoid.masks``) -> datasets (``semavoid.data``) -> detectors (``semavoid.detectors``)
 -> distillation module and loss (``semavoid.distill``, ``semavoid.losses``) -> callbacks (``semavoid.callbacks``)
--> evaluation (``semavoid.eval``).
+-> evaluation (``semavoid.eval``, with feature methods in ``semavoid.features``).
+
+Entry points as functions: :func:`train` (what ``semavoid`` runs) and :func:`evaluate` (``semavoid-eval``), both
+on a config composed with Hydra's compose API from the ``semavoid.conf`` module.
 """
 
 from .callbacks import AvoidanceRate, KeypointOverlays
-from .data import SemanticDataModule, SyntheticScenes, synthetic_datamodule
+from .cli.evaluate import evaluate
+from .cli.train import train
+from .data import SemanticDataModule, SyntheticScenes, folder_datamodule, folder_records, synthetic_datamodule
 from .detectors import (
     ClassicalDetector,
     DeDoDeL,
@@ -19,14 +24,30 @@ from .detectors import (
 from .distill import DistillationModule, WarmupPlateau
 from .errors import ConfigError, DataError, MissingResourceError, SemavoidError
 from .eval import evaluate_avoidance
+from .eval.make_hpatches import write_homography_sequences
+from .eval.registry import BenchmarkResult, register_benchmark
+from .features import FeatureMethod, Features, SemanticFilter, build_features, register_features
 from .keypoints import kept_fraction, on_mask_fraction, select_keypoints
 from .losses import mask_probability_mass, masked_distillation_kl, masked_kl_per_image
-from .masks import FolderMaskSource, MaskSource, SyntheticMaskSource
+from .masks import CocoMaskSource, FolderMaskSource, MaskSource, SyntheticMaskSource
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AvoidanceRate",
+    "BenchmarkResult",
+    "CocoMaskSource",
+    "FeatureMethod",
+    "Features",
+    "SemanticFilter",
+    "build_features",
+    "evaluate",
+    "folder_datamodule",
+    "folder_records",
+    "register_benchmark",
+    "register_features",
+    "train",
+    "write_homography_sequences",
     "ClassicalDetector",
     "ConfigError",
     "DataError",

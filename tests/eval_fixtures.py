@@ -9,36 +9,14 @@ import numpy as np
 from skimage import data as skdata
 
 from semavoid.eval.avoidance_data import voc_colormap
-
-
-def random_homography(rng: np.random.Generator, w: int, h: int, strength: float = 0.08) -> np.ndarray:
-    """A mild random perspective warp: the image corners moved by up to ``strength`` of the image size."""
-    src = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], np.float32)
-    dst = src + rng.uniform(-strength, strength, (4, 2)).astype(np.float32) * np.array([w, h], np.float32)
-    return cv2.getPerspectiveTransform(src, dst).astype(np.float64)
+from semavoid.eval.make_hpatches import write_homography_sequences
 
 
 def write_hpatches(root: Path, seed: int = 0, size: tuple[int, int] = (320, 240)) -> list[str]:
-    """Two sequences in HPatches' layout: ``i_coffee`` (illumination changes, identity H) and ``v_astronaut``
-    (random homographies). Returns the sequence names."""
-    rng = np.random.default_rng(seed)
-    photos = {"i_coffee": skdata.coffee(), "v_astronaut": skdata.astronaut()}
-    for seq, photo in photos.items():
-        base = cv2.resize(photo, size, interpolation=cv2.INTER_AREA)
-        (root / seq).mkdir(parents=True)
-        cv2.imwrite(str(root / seq / "1.ppm"), cv2.cvtColor(base, cv2.COLOR_RGB2BGR))
-        h, w = base.shape[:2]
-        for k in range(2, 7):
-            if seq.startswith("i_"):
-                H = np.eye(3)
-                gain = rng.uniform(0.6, 1.3)
-                img = np.clip(255 * (base / 255.0) ** gain * rng.uniform(0.8, 1.1), 0, 255).astype(np.uint8)
-            else:
-                H = random_homography(rng, w, h)
-                img = cv2.warpPerspective(base, H, (w, h), flags=cv2.INTER_LINEAR)
-            cv2.imwrite(str(root / seq / f"{k}.ppm"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-            np.savetxt(root / seq / f"H_1_{k}", H)
-    return list(photos)
+    """Two sequences in HPatches' layout: ``i_coffee`` (illumination) and ``v_astronaut`` (random homographies)."""
+    return write_homography_sequences(
+        root, {"i_coffee": skdata.coffee(), "v_astronaut": skdata.astronaut()}, seed=seed, size=size
+    )
 
 
 def write_voc(root: Path) -> dict[str, float]:

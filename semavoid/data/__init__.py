@@ -3,12 +3,15 @@
 from .coco import CocoDataset, build_coco_index, coco_datamodule
 from .datamodule import SemanticDataModule, synthetic_datamodule
 from .datasets import SyntheticScenes
+from .folder import folder_datamodule, folder_records
 from .synthetic import CLASSES, SceneConfig, render_scene
 
 __all__ = [
     "SemanticDataModule",
     "synthetic_datamodule",
     "coco_datamodule",
+    "folder_datamodule",
+    "folder_records",
     "CocoDataset",
     "build_coco_index",
     "SyntheticScenes",

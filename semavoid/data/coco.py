@@ -17,6 +17,7 @@ from torch.utils.data import Dataset
 from tqdm import tqdm
 
 from ..errors import ConfigError, DataError, MissingResourceError
+from ..masks.base import MaskSource
 from ..masks.coco import CocoMaskSource
 from .datamodule import SemanticDataModule
 
@@ -143,7 +144,8 @@ def check_images(root: str | Path, size: int, size_multiple: int) -> Path:
 
 
 class CocoDataset(Dataset):
-    """COCO images and avoided-class masks, as squares of ``size`` pixels.
+    """Images and avoided-class masks (COCO, or any mask source with records ``{name, height, width}``), as squares
+    of ``size`` pixels.
 
     The shorter side is resized to ``size`` (area interpolation when shrinking, bilinear when enlarging; the mask by
     exact nearest neighbour, so it stays a bool mask aligned with the image), then a random (train) or center (val)
@@ -155,8 +157,8 @@ class CocoDataset(Dataset):
 
     Args:
         root: images folder (e.g. ``train2017``).
-        source: the mask source of the same split.
-        index: records to use (from :func:`build_coco_index`).
+        source: the mask source of the same split (a :class:`CocoMaskSource`, or any mask source).
+        index: records to use (from :func:`build_coco_index` or :func:`~semavoid.data.folder.folder_records`).
         size: side of the square output; a multiple of ``size_multiple``.
         train: random crops (else deterministic center crops).
         size_multiple: what ``size`` must be a multiple of (the detectors' stride).
@@ -165,7 +167,7 @@ class CocoDataset(Dataset):
     def __init__(
         self,
         root: str | Path,
-        source: CocoMaskSource,
+        source: MaskSource,
         index: list[dict],
         size: int = 512,
         train: bool = True,
@@ -173,8 +175,9 @@ class CocoDataset(Dataset):
     ):
         self.root = check_images(root, size, size_multiple)
         if not index:
+            origin = getattr(source, "annotations", root)
             raise DataError(
-                f"no COCO image of {source.annotations} is left after filtering for {list(source.avoid)}; "
+                f"no image of {origin} is left after filtering for {list(source.avoid)}; "
                 "lower data.min_fraction or check data.avoid"
             )
         self.source, self.index = source, list(index)
@@ -188,9 +191,9 @@ class CocoDataset(Dataset):
         path, shape = self.root / record["name"], (record["height"], record["width"])
         image = read_rgb(path)
         if image is None:
-            log.warning("skipping unreadable COCO image %s", path)
+            log.warning("skipping unreadable image %s", path)
         elif image.shape[:2] != shape:  # e.g. a re-encoded file: its annotations would not line up
-            log.warning("skipping COCO image %s: it is %s, its annotations are for %s", path, image.shape[:2], shape)
+            log.warning("skipping image %s: it is %s, its annotations are for %s", path, image.shape[:2], shape)
             image = None
         return image
 
@@ -228,7 +231,7 @@ class CocoDataset(Dataset):
                 "mask": torch.from_numpy(np.ascontiguousarray(mask)),
                 "name": record["name"],
             }
-        raise DataError(f"none of the {len(self.index)} COCO images under {self.root} can be read")
+        raise DataError(f"none of the {len(self.index)} images under {self.root} can be read")
 
 
 def coco_datamodule(

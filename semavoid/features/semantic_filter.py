@@ -75,6 +75,7 @@ class SemanticFilter:
         return self.method.extract(image, exclude=mask)
 
     def identity(self) -> dict[str, Any]:
+        """The wrapped method's identity plus what decides the masks (for the feature cache)."""
         ident = getattr(self.masker, "identity", None)
         if callable(ident):
             masks = ident()
