@@ -18,6 +18,7 @@ from .detectors import (
     Detector,
     TinyCNN,
     build_detector,
+    load_detector,
     load_detector_weights,
     register_detector,
 )
@@ -67,6 +68,7 @@ __all__ = [
     "build_detector",
     "evaluate_avoidance",
     "kept_fraction",
+    "load_detector",
     "load_detector_weights",
     "mask_probability_mass",
     "masked_distillation_kl",

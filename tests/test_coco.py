@@ -206,7 +206,7 @@ def test_unreadable_images_are_skipped_and_counted(coco):
     batch = next(iter(DataLoader(ds, batch_size=6, num_workers=0)))
     assert batch["image"].shape == (6, 3, 16, 16) and batch["mask"].shape == (6, 16, 16)
     assert sorted(ds.skipped) == ["corrupt.jpg", "empty.jpg"]
-    with pytest.raises(DataError, match="none of the 2 COCO images"):
+    with pytest.raises(DataError, match="none of the 2 images"):
         CocoDataset(images, src, index[-2:], size=16)[0]
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import pickle
+import sys
 import warnings
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,8 @@ from ..config import MetricsConfig, StudentConfig, section, validate_train_confi
 from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.io import extract_state_dict, read_state_dict, weights_module
+from ..detectors.loading import spec_sidecar
+from ..detectors.registry import detector_spec_without_weights
 from ..distill.checkpoint_io import AtomicCheckpointIO
 from ..distill.module import DistillationModule
 from ..errors import ConfigError, DataError, MissingResourceError, SemavoidError
@@ -114,6 +117,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         return {}
     if cfg.get("export_student", True):
         torch.save(weights_module(module.student).state_dict(), out_dir / "student.pt")
+        # the architecture beside the weights, so semavoid.load_detector("student.pt") needs nothing else
+        spec_sidecar(out_dir / "student.pt").write_text(json.dumps(detector_spec_without_weights(student_spec)) + "\n")
     metrics = section(cfg.metrics, MetricsConfig, "metrics")
     summary = write_summary(
         out_dir,
@@ -147,7 +152,12 @@ def _hydra_main(cfg: DictConfig) -> float | None:
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point (``semavoid export ...`` is the export subcommand)."""
+    if len(sys.argv) > 1 and sys.argv[1] == "export":
+        from .export import main as export_main
+
+        export_main(sys.argv[2:])
+        return
     _hydra_main()
 
 

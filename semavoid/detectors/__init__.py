@@ -4,6 +4,7 @@ from .base import Detector
 from .classical import ClassicalDetector, response_to_logits
 from .dedode import DeDoDeL
 from .io import load_detector_weights
+from .loading import load_detector
 from .registry import DETECTORS, build_detector, register_detector
 from .tiny import TinyCNN
 
@@ -15,6 +16,7 @@ __all__ = [
     "DETECTORS",
     "build_detector",
     "register_detector",
+    "load_detector",
     "load_detector_weights",
     "response_to_logits",
 ]

@@ -62,7 +62,8 @@ def extract_state_dict(obj: Any, prefixes: tuple[str, ...] = ("student.",)) -> d
     return obj
 
 
-def _load_into(detector: Detector, state: dict[str, torch.Tensor], origin: str) -> None:
+def load_state_into(detector: Detector, state: dict[str, torch.Tensor], origin: str) -> None:
+    """Load ``state`` strictly into ``detector`` (its weights module, or the whole wrapper); DataError otherwise."""
     target = weights_module(detector)
     # A state dict of the whole Detector wrapper is accepted too (e.g. "net." keys for a wrapped network).
     wrapper_keys = set(detector.state_dict())
@@ -135,5 +136,5 @@ def load_detector_weights(detector: Detector, weights: str) -> str:
         raise MissingResourceError(
             f"weights {weights!r}: no such file, and not a weight name of {type(detector).__name__} (known: {known})"
         )
-    _load_into(detector, state, origin)
+    load_state_into(detector, state, origin)
     return origin

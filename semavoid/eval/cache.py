@@ -24,7 +24,7 @@ from ..features import Extractor, Features
 
 log = logging.getLogger("semavoid.eval")
 
-__all__ = ["FeatureCache", "read_features"]
+__all__ = ["FeatureCache", "read_features", "write_features", "is_complete"]
 
 _DONE = "semavoid_complete"
 
@@ -32,6 +32,36 @@ _DONE = "semavoid_complete"
 def read_features(group: h5py.Group) -> Features:
     """The :class:`Features` stored in one hloc-layout group."""
     return Features(group["keypoints"][()], group["scores"][()], group["descriptors"][()])
+
+
+def write_features(
+    f: h5py.File, name: str, feats: Features, image_size: tuple[int, int], attrs: Mapping[str, Any] | None = None
+) -> None:
+    """Write one image's group (replacing an existing one) and flush; marked complete only once fully written.
+
+    Args:
+        f: an open HDF5 file.
+        name: the image name (``a/b.jpg`` nests groups, as in hloc).
+        feats: the features.
+        image_size: ``(W, H)`` of the image the keypoints refer to.
+        attrs: extra group attributes.
+    """
+    if name in f:  # an incomplete group from an interrupted run, or a replaced image
+        del f[name]
+    g = f.create_group(name)
+    g.create_dataset("keypoints", data=feats.keypoints)
+    g.create_dataset("scores", data=feats.scores)
+    g.create_dataset("descriptors", data=feats.descriptors)
+    g.attrs["image_size"] = np.array(image_size)
+    for k, v in (attrs or {}).items():
+        g.attrs[k] = v
+    g.attrs[_DONE] = True
+    f.flush()
+
+
+def is_complete(f: h5py.File, name: str) -> bool:
+    """Whether ``name`` has a fully written group in ``f``."""
+    return name in f and isinstance(f[name], h5py.Group) and bool(f[name].attrs.get(_DONE, False))
 
 
 class FeatureCache:
@@ -96,7 +126,7 @@ class FeatureCache:
         record = dict(record or {})
         source = self._source_key(record)
         f = self._open()
-        if f is not None and name in f and f[name].attrs.get(_DONE, False):
+        if f is not None and is_complete(f, name):
             if f[name].attrs.get("semavoid_source", "") == source:
                 self.reused += 1
                 return read_features(f[name])
@@ -106,16 +136,7 @@ class FeatureCache:
         self.extracted += 1
         self._sizes[name] = (image.shape[1], image.shape[0])
         if f is not None:
-            if name in f:  # an incomplete group from an interrupted run
-                del f[name]
-            g = f.create_group(name)
-            g.create_dataset("keypoints", data=feats.keypoints)
-            g.create_dataset("scores", data=feats.scores)
-            g.create_dataset("descriptors", data=feats.descriptors)
-            g.attrs["image_size"] = np.array([image.shape[1], image.shape[0]])
-            g.attrs["semavoid_source"] = source
-            g.attrs[_DONE] = True
-            f.flush()
+            write_features(f, name, feats, (image.shape[1], image.shape[0]), {"semavoid_source": source})
         return feats
 
     def image_size(self, name: str) -> tuple[int, int] | None:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..detectors import build_detector
+from ..detectors import Detector, build_detector
 from ..errors import ConfigError
 from ..keypoints import select_keypoints
 from .base import FeatureMethod, Features, register_features
@@ -23,8 +23,9 @@ class DetectorFeatures(FeatureMethod):
     described by a :mod:`~semavoid.features.descriptors` descriptor.
 
     Args:
-        detector: detector config, e.g. ``{name: dedode_l, weights: L-upright}`` or
-            ``{name: tiny_cnn, weights: outputs/demo/.../student.pt}`` (a Lightning checkpoint works too).
+        detector: a built :class:`~semavoid.detectors.Detector`, or a detector config, e.g.
+            ``{name: dedode_l, weights: L-upright}`` or ``{name: tiny_cnn, weights: outputs/demo/.../student.pt}``
+            (a Lightning checkpoint works too).
         descriptor: ``{name: dedode, weights: B-upright}``, ``{name: sift, size: 12}`` or ``{name: none}``.
         max_keypoints: budget.
         nms: odd NMS window (0 for none).
@@ -34,7 +35,7 @@ class DetectorFeatures(FeatureMethod):
 
     def __init__(
         self,
-        detector: Mapping[str, Any],
+        detector: Mapping[str, Any] | Detector,
         descriptor: Mapping[str, Any] | None = None,
         max_keypoints: int = 2048,
         nms: int = 3,
@@ -42,24 +43,37 @@ class DetectorFeatures(FeatureMethod):
         device: str = "cpu",
     ):
         super().__init__(max_keypoints)
-        self.detector_spec = dict(detector)
-        if str(self.detector_spec.get("weights")) == "???":
-            raise ConfigError("set the detector's weights: features.detector.weights=<student.pt or checkpoint>")
         self.device = torch.device(device)
-        self.detector = build_detector(self.detector_spec).eval().to(self.device)
+        if isinstance(detector, Detector):  # already built (e.g. by semavoid.load_detector)
+            self.detector_spec = {"class": type(detector).__qualname__}
+            self.detector = detector.eval().to(self.device)
+        else:
+            self.detector_spec = dict(detector)
+            if str(self.detector_spec.get("weights")) == "???":
+                raise ConfigError("set the detector's weights: features.detector.weights=<student.pt or checkpoint>")
+            self.detector = build_detector(self.detector_spec).eval().to(self.device)
         self.descriptor = build_descriptor(descriptor, device=device)
         self._weights_sha1 = state_sha1(self.detector)
         self.nms, self.border = int(nms), int(border)
 
-    @torch.no_grad()
     def extract(self, image: np.ndarray, exclude: np.ndarray | None = None) -> Features:
-        x = torch.from_numpy(np.ascontiguousarray(image)).to(self.device).permute(2, 0, 1)[None].float() / 255
-        ex = None if exclude is None else torch.from_numpy(np.asarray(exclude, bool))[None].to(self.device)
-        kp, sc = select_keypoints(self.detector(x), self.max_keypoints, nms=self.nms, border=self.border, exclude=ex)
-        ok = torch.isfinite(sc[0])
-        kp, sc = kp[0][ok].cpu().numpy(), sc[0][ok].cpu().numpy()
-        desc, kept = self.descriptor.describe(image, kp)
-        return Features(kp[kept].astype(np.float32), sc[kept].astype(np.float32), np.ascontiguousarray(desc[:, kept]))
+        return self.extract_batch([image], None if exclude is None else [exclude])[0]
+
+    @torch.no_grad()
+    def extract_batch(self, images: list[np.ndarray], excludes: list[np.ndarray] | None = None) -> list[Features]:
+        """Features of same-size images ``(H,W,3)`` uint8 in one detector pass; ``excludes``: bool ``(H,W)`` each."""
+        x = torch.from_numpy(np.stack(images)).to(self.device).permute(0, 3, 1, 2).float() / 255
+        ex = None if excludes is None else torch.from_numpy(np.stack(excludes).astype(bool)).to(self.device)
+        kps, scs = select_keypoints(self.detector(x), self.max_keypoints, nms=self.nms, border=self.border, exclude=ex)
+        out = []
+        for image, kp, sc in zip(images, kps, scs):
+            ok = torch.isfinite(sc)
+            kp, sc = kp[ok].cpu().numpy(), sc[ok].cpu().numpy()
+            desc, kept = self.descriptor.describe(image, kp)
+            out.append(
+                Features(kp[kept].astype(np.float32), sc[kept].astype(np.float32), np.ascontiguousarray(desc[:, kept]))
+            )
+        return out
 
     def identity(self) -> dict[str, Any]:
         return super().identity() | {

@@ -68,7 +68,7 @@ class SemanticFilter:
         self.metric = method.metric
 
     def __call__(self, image: np.ndarray, record: Mapping[str, Any]) -> Features:
-        rec = {"height": image.shape[0], "width": image.shape[1], **record}
+        rec = {"height": image.shape[0], "width": image.shape[1], **record, "image": image}
         mask = np.asarray(self.masker(rec), bool)
         if mask.shape != image.shape[:2]:
             raise DataError(f"+SN mask for {record.get('name')!r} is {mask.shape}, the image is {image.shape[:2]}")

@@ -3,6 +3,15 @@
 from .base import MaskSource, dilate_mask
 from .coco import CocoMaskSource
 from .folder import FolderMaskSource
+from .segnet import LiteSegNet, SegNetMaskSource
 from .synthetic import SyntheticMaskSource
 
-__all__ = ["MaskSource", "FolderMaskSource", "CocoMaskSource", "SyntheticMaskSource", "dilate_mask"]
+__all__ = [
+    "MaskSource",
+    "FolderMaskSource",
+    "CocoMaskSource",
+    "SyntheticMaskSource",
+    "SegNetMaskSource",
+    "LiteSegNet",
+    "dilate_mask",
+]

@@ -1,0 +1,26 @@
+# semavoid-detect: keypoints (and descriptors) for a folder of images, into an hloc-layout .h5 file.
+# semavoid-detect detector=outputs/demo/RUN/student.pt input=DIR_OR_GLOB output=features.h5 max_keypoints=2048
+# detector: a trained student (student.pt, a checkpoint, .safetensors), a weight name (L-upright, demo-student) or a
+#           detector config {name: ..., weights: ...}
+detector: ???
+input: ???
+output: ???
+max_keypoints: 2048
+nms: 3
+border: 0
+# none | sift | dedode_b | dedode_g (kornia DeDoDe-B/G, weights B-upright/G-upright) | a descriptor config
+descriptor: none
+# the +SN filter: a mask-source config, e.g. {_target_: semavoid.masks.FolderMaskSource, root: DIR,
+# classes: {person: 255}, avoid: [person]}, or a segmentation network (semavoid.masks.SegNetMaskSource)
+sn: null
+# a folder for PNG overlays (keypoints drawn, +SN mask tinted)
+overlay: null
+batch_size: 4
+num_workers: 0
+overwrite: false
+device: cpu
+
+hydra:
+  run:
+    dir: outputs/detect/${now:%Y-%m-%d_%H-%M-%S}
+  output_subdir: null

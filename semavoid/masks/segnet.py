@@ -1,0 +1,135 @@
+"""Masks predicted at inference by a segmentation network: the ``+SN`` baseline's extra pass.
+
+Two back-ends:
+
+- ``ultralytics`` (the paper's +SN used YOLOv8-seg; ``pip install "semavoid[seg]"``): ``model`` is a weight file or
+  name (``yolov8n-seg.pt``, downloaded by ultralytics on your machine; a local path works offline) or an
+  architecture file (``yolov8n-seg.yaml``: an *untrained* network, for timing only);
+- ``torch``: any module mapping ``(1,3,H,W)`` RGB in [0,1] to per-class logits ``(1,C,H',W')``, with ``labels``
+  naming the C channels; :class:`LiteSegNet` (built here, no download) is the default, untrained unless ``weights``.
+
+The record must carry the image (``record["image"]``, ``(H,W,3)`` uint8 RGB); ``semavoid-detect`` and the
+evaluation's +SN filter pass it. ``untrained`` is True when the masks cannot mean anything, and the tools say so.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..errors import ConfigError, DataError, MissingResourceError
+from .base import MaskSource
+
+__all__ = ["SegNetMaskSource", "LiteSegNet"]
+
+COCO_PERSON_VEHICLES = ("background", "person", "bicycle", "car", "motorcycle", "bus", "truck")
+
+
+def _block(cin: int, cout: int, stride: int) -> nn.Sequential:
+    # depthwise-separable, as in the mobile segmentation networks an edge device would run
+    return nn.Sequential(
+        nn.Conv2d(cin, cin, 3, stride, 1, groups=cin, bias=False), nn.BatchNorm2d(cin), nn.ReLU6(inplace=True),
+        nn.Conv2d(cin, cout, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU6(inplace=True),
+    )  # fmt: skip
+
+
+class LiteSegNet(nn.Module):
+    """A small mobile-style encoder (stride 16) with a two-scale head: a stand-in segmentation cost on the CPU.
+
+    Args:
+        num_classes: output channels.
+        width: channels of the first stage (doubling per stage).
+    """
+
+    def __init__(self, num_classes: int = len(COCO_PERSON_VEHICLES), width: int = 32):
+        super().__init__()
+        w = width
+        self.stem = nn.Sequential(nn.Conv2d(3, w, 3, 2, 1, bias=False), nn.BatchNorm2d(w), nn.ReLU6(inplace=True))
+        self.s4 = nn.Sequential(_block(w, 2 * w, 2), _block(2 * w, 2 * w, 1))
+        self.s8 = nn.Sequential(_block(2 * w, 4 * w, 2), _block(4 * w, 4 * w, 1), _block(4 * w, 4 * w, 1))
+        self.s16 = nn.Sequential(*[_block(4 * w if i == 0 else 8 * w, 8 * w, 2 if i == 0 else 1) for i in range(4)])
+        self.head16 = nn.Conv2d(8 * w, num_classes, 1)
+        self.head8 = nn.Conv2d(4 * w, num_classes, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B,3,H,W)`` in [0,1] -> class logits ``(B,C,H/8,W/8)``."""
+        f8 = self.s8(self.s4(self.stem(x)))
+        out16 = F.interpolate(self.head16(self.s16(f8)), size=f8.shape[-2:], mode="bilinear", align_corners=False)
+        return out16 + self.head8(f8)
+
+
+class SegNetMaskSource(MaskSource):
+    """Class masks from a segmentation network run on the record's image.
+
+    Args:
+        avoid: class names to avoid (validated against the network's labels).
+        backend: ``"ultralytics"`` or ``"torch"``.
+        model: ultralytics weight/architecture name or path; for ``torch``, a module or None (a :class:`LiteSegNet`).
+        labels: ``torch`` back-end: the name of each output channel.
+        weights: ``torch`` back-end: a state-dict file for the module (None: untrained).
+        confidence: ultralytics detection confidence threshold.
+        device: where the network runs.
+        dilate: mask margin in pixels.
+    """
+
+    def __init__(
+        self,
+        avoid: Sequence[str] = ("person",),
+        backend: str = "torch",
+        model: Any = None,
+        labels: Sequence[str] = COCO_PERSON_VEHICLES,
+        weights: str | None = None,
+        confidence: float = 0.25,
+        device: str = "cpu",
+        dilate: int = 0,
+    ):
+        self.backend, self.device, self.confidence = backend, torch.device(device), float(confidence)
+        if backend == "ultralytics":
+            try:
+                from ultralytics import YOLO
+            except ImportError:
+                raise MissingResourceError('the ultralytics back-end needs: pip install "semavoid[seg]"') from None
+            name = str(model or "yolov8n-seg.pt")
+            self.untrained = name.endswith((".yaml", ".yml"))  # built from its architecture file: random weights
+            self.net = YOLO(name)
+            self._labels = tuple(str(v) for _, v in sorted(self.net.names.items()))
+        elif backend == "torch":
+            self._labels = tuple(labels)
+            self.net = model if isinstance(model, nn.Module) else LiteSegNet(len(self._labels))
+            self.untrained = weights is None and not isinstance(model, nn.Module)
+            if weights is not None:
+                from ..detectors.io import read_state_dict
+
+                self.net.load_state_dict(read_state_dict(weights))
+            self.net.eval().to(self.device)
+        else:
+            raise ConfigError(f"backend must be 'ultralytics' or 'torch', got {backend!r}")
+        super().__init__(avoid, dilate)
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return self._labels
+
+    def class_mask(self, record: Mapping[str, Any]) -> np.ndarray:
+        image = record.get("image")
+        if image is None:
+            raise DataError(f"SegNetMaskSource needs the image in the record ({record.get('name')!r} has none)")
+        h, w = image.shape[:2]
+        ids = [self._labels.index(a) for a in self.avoid]
+        if self.backend == "ultralytics":
+            res = self.net.predict(
+                image[..., ::-1], conf=self.confidence, classes=ids, retina_masks=True, verbose=False
+            )
+            masks = res[0].masks
+            if masks is None:
+                return np.zeros((h, w), bool)
+            return masks.data.cpu().numpy().astype(bool).any(0)[:h, :w]
+        with torch.no_grad():
+            x = torch.from_numpy(np.ascontiguousarray(image)).to(self.device).permute(2, 0, 1)[None].float() / 255
+            logits = F.interpolate(self.net(x), size=(h, w), mode="bilinear", align_corners=False)
+        return torch.isin(logits.argmax(1)[0], torch.tensor(ids, device=logits.device)).cpu().numpy()
