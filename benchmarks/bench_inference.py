@@ -19,7 +19,7 @@ import sys
 import time
 
 
-def child(mode: str, detector: str, h: int, w: int, n: int, batch: int) -> None:
+def child(mode: str, detector: str, h: int, w: int, n: int, batch: int, weights: list[str] | None) -> None:
     import numpy as np
     import torch
 
@@ -27,8 +27,12 @@ def child(mode: str, detector: str, h: int, w: int, n: int, batch: int) -> None:
     from semavoid.keypoints import select_keypoints
     from semavoid.masks import SegNetMaskSource
 
-    torch.manual_seed(0 if mode != "student" else 1)  # the student: other weights, same architecture
-    det = build_detector({"name": detector}).eval()
+    torch.set_flush_denormal(True)  # denormal activations of random weights would make timing weight-dependent
+    torch.manual_seed(0 if mode != "student" else 1)  # without weight files: other random weights, same architecture
+    spec = {"name": detector}
+    if weights:
+        spec["weights"] = weights[1] if mode == "student" else weights[0]
+    det = build_detector(spec).eval()
     seg = SegNetMaskSource(["person"]) if mode == "base+SN" else None
     rng = np.random.default_rng(0)
     images = [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for _ in range(n)]
@@ -58,11 +62,16 @@ def main() -> None:
     ap.add_argument("--images", type=int, default=4)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--batches", type=int, nargs=2, default=(1, 4))
+    ap.add_argument(
+        "--weights", nargs=2, metavar=("BASE", "STUDENT"), help="default: random (demo weights for tiny_cnn)"
+    )
     ap.add_argument("--child", nargs=2, metavar=("MODE", "BATCH"))
     a = ap.parse_args()
     h, w = a.size
+    if a.weights is None and a.detector == "tiny_cnn":
+        a.weights = ["demo-teacher", "demo-student"]  # a real base detector and its distilled student
     if a.child:
-        child(a.child[0], a.detector, h, w, a.images, int(a.child[1]))
+        child(a.child[0], a.detector, h, w, a.images, int(a.child[1]), a.weights)
         return
     runs: list[dict] = []
     plan = [("base", 1), ("student", 1), ("base+SN", 1), ("base", a.batches[1])]
@@ -70,6 +79,7 @@ def main() -> None:
         for mode, batch in plan[rep % 2 :] + plan[: rep % 2]:  # rotate the order: no configuration always goes first
             cmd = [sys.executable, __file__, "--detector", a.detector, "--size", str(h), str(w), "--images",
                    str(a.images), "--child", mode, str(batch)]  # fmt: skip
+            cmd += ["--weights", *a.weights] if a.weights else []
             out = subprocess.run(cmd, capture_output=True, text=True, check=True)
             runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
 
@@ -78,7 +88,8 @@ def main() -> None:
         return vals[len(vals) // 2]
 
     base, student, sn = (med(m, 1, "s_per_image") for m in ("base", "student", "base+SN"))
-    print(f"{a.detector} at {h}x{w}, {a.images} images, medians of {a.reps} alternating subprocess runs each")
+    what = f"weights {a.weights[0]} vs {a.weights[1]}" if a.weights else "random weights"
+    print(f"{a.detector} ({what}) at {h}x{w}, {a.images} images, medians of {a.reps} alternating subprocess runs each")
     for m in ("base", "student", "base+SN"):
         print(f"  {m:8s} batch 1: {1000 * med(m, 1, 's_per_image'):8.1f} ms/image, peak RSS "
               f"{med(m, 1, 'peak_rss_mib'):7.0f} MiB")  # fmt: skip

@@ -43,7 +43,7 @@ def test_every_features_config_composes_and_builds_or_says_what_is_missing(name,
         assert "weights" in str(exc)
 
 
-@pytest.mark.parametrize("name", ["avoidance", "hpatches", "relpose"])
+@pytest.mark.parametrize("name", ["avoidance", "hpatches", "privacy", "relpose"])
 def test_every_benchmark_config_composes_and_validates(name, tmp_path):
     cfg = compose_eval([f"+benchmark={name}"], str(tmp_path))
     conf = benchmark_config(get_benchmark(name), OmegaConf.to_container(cfg.benchmark, resolve=True))

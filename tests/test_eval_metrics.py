@@ -128,7 +128,7 @@ def test_unknown_feature_options_and_names_fail_loudly():
         build_features({"name": "surf"})
     with pytest.raises(ConfigError, match="unknown descriptor"):
         build_features({"name": "detector", "detector": {"name": "classical"}, "descriptor": {"name": "hardnet"}})
-    with pytest.raises(ConfigError, match="valid: avoidance, hpatches, relpose"):
+    with pytest.raises(ConfigError, match="valid: avoidance, hpatches, privacy, relpose"):
         get_benchmark("megadepth")
 
 

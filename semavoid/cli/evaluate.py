@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from ..errors import ConfigError, SemavoidError
 from ..eval.cache import FeatureCache
 from ..eval.registry import Benchmark, BenchmarkResult, benchmark_config, get_benchmark
-from ..eval.report import comparison_table, write_curves, write_result
+from ..eval.report import comparison_table, write_curves, write_figures, write_result
 from ..features import GroundTruthMasker, PlainExtractor, SemanticFilter, build_features
 from .common import ensure_writable, report_and_exit
 
@@ -27,7 +27,9 @@ log = logging.getLogger("semavoid.eval")
 
 __all__ = ["evaluate", "main"]
 
-TOP_LEVEL = {"benchmark", "features", "compare", "sn", "semantic_filter", "cache", "task_name", "paths"}
+TOP_LEVEL = {
+    "benchmark", "features", "compare", "compare_overrides", "sn", "semantic_filter", "cache", "task_name", "paths",
+}  # fmt: skip
 SN_SUFFIX = "+SN"
 
 
@@ -61,7 +63,8 @@ def _features_conf(name: str, cfg: DictConfig) -> DictConfig:
         path = Path(str(res))
     run = cfg.copy()
     OmegaConf.set_struct(run, False)
-    run.features = OmegaConf.load(path)  # replaced, not merged: its interpolations resolve against this run
+    # replaced, not merged: its interpolations resolve against this run; then the overrides shared by all methods
+    run.features = OmegaConf.merge(OmegaConf.load(path), cfg.get("compare_overrides") or {})
     return run.features
 
 
@@ -88,15 +91,16 @@ def _check_compare_overrides() -> None:
     bad = [o for o in task if o.lstrip("+~").split("=")[0].split(".")[0] == "features"]
     if bad:
         raise ConfigError(
-            f"compare ignores {bad}: every compared method uses its own conf/features file. Set the budget of all of "
-            "them with benchmark.max_keypoints=N, or list the path of an edited features .yaml in compare"
+            f"compare ignores {bad}: every compared method uses its own conf/features file. Change all of them with "
+            "compare_overrides (e.g. 'compare_overrides={descriptor: {name: patch}}'), the budget with "
+            "benchmark.max_keypoints=N, or list the path of an edited features .yaml in compare"
         )
 
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
     """Run the configured benchmark; return ``{method label: results.json content}``."""
     if "benchmark" not in cfg or cfg.benchmark is None:
-        raise ConfigError("choose a benchmark: +benchmark=avoidance, +benchmark=hpatches or +benchmark=relpose")
+        raise ConfigError("choose a benchmark: +benchmark=avoidance, hpatches, relpose or privacy")
     unknown = sorted(set(cfg) - TOP_LEVEL)
     if unknown:
         raise ConfigError(f"unknown top-level key(s) {unknown}; valid: {sorted(TOP_LEVEL)}")
@@ -125,6 +129,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         results[label] = _run_one(bench, conf, _extractor(feats, sn, cfg), sub, cache_mode)
         flats[label] = write_result(sub, bench, label, results[label])
     write_curves(out_dir, bench, results)
+    write_figures(out_dir, results)
     table = comparison_table(bench, flats)
     (out_dir / "comparison.md").write_text(table)
     (out_dir / "comparison.json").write_text(json.dumps(flats, indent=2) + "\n")

@@ -7,6 +7,8 @@ task_name: eval
 # Several feature methods in one call (names of conf/features/*.yaml or paths to such files); "NAME+SN" is NAME
 # with the semantic filter below. Each gets OUT/<label>/, and OUT/comparison.md holds the table.
 compare: []
+# Options merged into every compared method's features config, e.g. {descriptor: {name: patch}}.
+compare_overrides: null
 # Apply the semantic filter to `features` (the "+SN" baseline of a single run).
 sn: false
 semantic_filter:

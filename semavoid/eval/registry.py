@@ -24,12 +24,15 @@ class BenchmarkResult:
         rows: one dict per evaluated item (image, pair), written to ``items.csv``.
         curves: named ``(x, y)`` series for plots, e.g. ``{"on_mask": ([1000, 2000], [0.2, 0.25])}``.
         info: counts and settings worth reporting (images kept, items skipped and why).
+        figures: named lists of ``(H,W,3)`` uint8 tiles, one per shown item (``"original"`` plus one list per
+            output kind); written as grids, one column per method.
     """
 
     metrics: dict[str, float]
     rows: list[dict[str, Any]] = field(default_factory=list)
     curves: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    figures: dict[str, list[Any]] = field(default_factory=dict)
 
 
 @dataclass
@@ -73,7 +76,7 @@ def register_benchmark(
 
 def get_benchmark(name: str) -> Benchmark:
     """The registered benchmark ``name`` (the list of valid names otherwise)."""
-    from . import bench_avoidance, bench_hpatches, bench_relpose  # noqa: F401  (registration)
+    from . import bench_avoidance, bench_hpatches, bench_privacy, bench_relpose  # noqa: F401  (registration)
 
     if name not in BENCHMARKS:
         raise ConfigError(f"unknown benchmark {name!r}; valid: {', '.join(sorted(BENCHMARKS))}")

@@ -11,12 +11,12 @@ from typing import Any
 
 import cv2
 
-from ..viz import line_plot
+from ..viz import line_plot, overlay_grid
 from .registry import Benchmark, BenchmarkResult
 
-__all__ = ["write_result", "write_curves", "comparison_table", "table_columns"]
+__all__ = ["write_result", "write_curves", "write_figures", "comparison_table", "table_columns"]
 
-_PERCENT = ("on_mask@", "mma@", "mha@", "maa@", "acc@")
+_PERCENT = ("on_mask@", "mma@", "mha@", "maa@", "acc@", "keypoints_in_mask@", "ink_in_mask@")
 
 
 def _clean(v: Any) -> Any:
@@ -42,7 +42,25 @@ def write_result(out_dir: Path, bench: Benchmark, method: str, result: Benchmark
             w.writeheader()
             w.writerows({k: _clean(v) for k, v in r.items()} for r in result.rows)
     write_curves(out_dir, bench, {method: result})
+    write_figures(out_dir, {method: result})
     return flat
+
+
+def write_figures(out_dir: Path, results: Mapping[str, BenchmarkResult]) -> list[Path]:
+    """``grid_<kind>.png`` per figure kind: rows are items, columns the original then each method's tile."""
+    kinds = list(dict.fromkeys(k for r in results.values() for k in r.figures if k != "original"))
+    originals = next((r.figures["original"] for r in results.values() if "original" in r.figures), [])
+    paths = []
+    for kind in kinds:
+        cols = {m: r.figures[kind] for m, r in results.items() if kind in r.figures}
+        rows = [[originals[i]] + [tiles[i] for tiles in cols.values()] for i in range(len(originals))]
+        if not rows:
+            continue
+        grid = overlay_grid(rows, titles=["original", *cols])
+        path = out_dir / f"grid_{kind}.png"
+        cv2.imwrite(str(path), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
+        paths.append(path)
+    return paths
 
 
 def write_curves(out_dir: Path, bench: Benchmark, results: Mapping[str, BenchmarkResult]) -> list[Path]:

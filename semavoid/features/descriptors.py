@@ -21,7 +21,15 @@ from ..errors import ConfigError
 from .base import check_kwargs
 from .opencv import sift_descriptors
 
-__all__ = ["Descriptor", "DeDoDeDescriptor", "SiftDescriptor", "NoDescriptor", "build_descriptor", "state_sha1"]
+__all__ = [
+    "Descriptor",
+    "DeDoDeDescriptor",
+    "SiftDescriptor",
+    "PatchDescriptor",
+    "NoDescriptor",
+    "build_descriptor",
+    "state_sha1",
+]
 
 
 class Descriptor(ABC):
@@ -63,6 +71,34 @@ class SiftDescriptor(Descriptor):
 
     def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return sift_descriptors(image, keypoints, self.size)
+
+    def identity(self) -> dict[str, Any]:
+        return super().identity() | {"size": self.size}
+
+
+class PatchDescriptor(Descriptor):
+    """The raw RGB patch around each keypoint (``3 * size**2`` values in [0,1]): a deliberately leaky descriptor,
+    the worst case for privacy audits (what an attacker recovers from it bounds what any descriptor leaks).
+
+    Args:
+        size: odd patch side in pixels.
+    """
+
+    def __init__(self, size: int = 5):
+        if size < 1 or size % 2 == 0:
+            raise ConfigError(f"patch size must be odd and >= 1, got {size}")
+        self.size = int(size)
+        self.dim = 3 * self.size**2
+
+    def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = self.size // 2
+        padded = np.pad(image.astype(np.float32) / 255, ((r, r), (r, r), (0, 0)), mode="edge")
+        h, w = image.shape[:2]
+        x = np.clip(np.rint(keypoints[:, 0]).astype(int), 0, w - 1)
+        y = np.clip(np.rint(keypoints[:, 1]).astype(int), 0, h - 1)
+        dy, dx = np.mgrid[0 : self.size, 0 : self.size]
+        patches = padded[y[:, None, None] + dy, x[:, None, None] + dx]  # (N, s, s, 3)
+        return np.ascontiguousarray(patches.reshape(len(x), -1).T), np.ones(len(x), bool)
 
     def identity(self) -> dict[str, Any]:
         return super().identity() | {"size": self.size}
@@ -122,7 +158,12 @@ class DeDoDeDescriptor(Descriptor):
         return super().identity() | {"kind": self.kind, "weights": self.weights, "sha1": state_sha1(self.model)}
 
 
-_DESCRIPTORS: dict[str, type[Descriptor]] = {"none": NoDescriptor, "sift": SiftDescriptor, "dedode": DeDoDeDescriptor}
+_DESCRIPTORS: dict[str, type[Descriptor]] = {
+    "none": NoDescriptor,
+    "sift": SiftDescriptor,
+    "dedode": DeDoDeDescriptor,
+    "patch": PatchDescriptor,
+}
 
 
 def state_sha1(module: nn.Module) -> str:
@@ -135,7 +176,7 @@ def state_sha1(module: nn.Module) -> str:
 
 
 def build_descriptor(spec: Mapping[str, Any] | None, device: str = "cpu") -> Descriptor:
-    """``{name: none|sift|dedode, **options}``; ``None`` means no descriptor. ``device`` is the default for
+    """``{name: none|sift|dedode|patch, **options}``; ``None`` means no descriptor. ``device`` is the default for
     descriptors that run a network."""
     if spec is None:
         return NoDescriptor()

@@ -1,0 +1,167 @@
+"""The ``privacy`` benchmark: train an inversion attack on a feature method's features, then measure how much of
+the avoided class it reconstructs on images it never saw (inside vs outside the class masks)."""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from ..errors import ConfigError, DataError
+from ..privacy.data import check_disjoint, folder_split, synthetic_split
+from ..privacy.inversion import AttackSample, InversionModule, SparseFeatureDataset
+from ..privacy.metrics import feature_leakage, masked_fidelity
+from ..privacy.probes import check_probes, person_detection_probe
+from ..privacy.sparse import budget
+from .cache import FeatureCache
+from .registry import BenchmarkResult, register_benchmark
+
+log = logging.getLogger("semavoid.eval")
+
+__all__ = ["PrivacyConfig", "run_privacy"]
+
+PER_IMAGE = ("psnr_in", "psnr_out", "ssim_in", "ssim_out", "mae_in", "mae_out", "error_ratio")
+
+
+@dataclass
+class PrivacyConfig:
+    source: str = "synthetic"
+    num_attack: int = 256
+    num_audit: int = 32
+    seed: int = 0
+    size: int = 96
+    classes: list[str] = field(default_factory=lambda: ["person"])
+    attack_images: str = ""
+    audit_images: str = ""
+    audit_masks: str = ""
+    mask_values: dict[str, int] = field(default_factory=lambda: {"person": 255})
+    budgets: dict[str, float] = field(default_factory=lambda: {"lkt": 0.0027, "hkt": 0.0107})
+    steps: int = 400
+    batch_size: int = 8
+    lr: float = 2e-3
+    base_channels: int = 16
+    depth: int = 3
+    with_score: bool = False
+    reuse_attack: bool = True
+    grid_images: int = 4
+    probes: list[str] = field(default_factory=list)
+    yolo_weights: str = ""
+    max_keypoints: int = 200000
+
+
+def _records(conf: PrivacyConfig) -> tuple[list[dict], list[dict]]:
+    if conf.source == "synthetic":
+        attack = synthetic_split("train", conf.num_attack, conf.seed, conf.size, conf.classes)
+        return attack, synthetic_split("test", conf.num_audit, conf.seed, conf.size, conf.classes)
+    if conf.source == "folder":
+        if not (conf.attack_images and conf.audit_images and conf.audit_masks):
+            raise ConfigError("source=folder needs benchmark.attack_images, audit_images and audit_masks")
+        attack = folder_split(conf.attack_images, conf.size)
+        audit = folder_split(conf.audit_images, conf.size, conf.audit_masks, conf.mask_values, conf.classes)
+        check_disjoint(attack, audit)
+        return attack, audit
+    raise ConfigError(f"benchmark.source must be synthetic or folder, got {conf.source!r}")
+
+
+def _samples(cache: FeatureCache, records: list[dict], fraction: float) -> list[AttackSample]:
+    out = []
+    for r in records:
+        feats = cache.get(r["name"], lambda r=r: r["image"], {"source": r["source"], "mask": r["mask"]})
+        k = budget(r["image"].shape[0], r["image"].shape[1], fraction)
+        out.append(AttackSample(r["name"], feats.top(k), r["image"], r["mask"]))
+    return out
+
+
+def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path) -> InversionModule:
+    channels = train[0]["features"].shape[0]
+    if conf.reuse_attack and ckpt.is_file():
+        log.info("privacy: reusing the attack %s", ckpt)
+        return InversionModule.load_from_checkpoint(ckpt, weights_only=True).eval()
+    module = InversionModule(channels, conf.base_channels, conf.depth, conf.lr)
+    trainer = L.Trainer(
+        max_steps=conf.steps, accelerator="cpu", logger=False, enable_checkpointing=False,
+        enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0, default_root_dir=str(ckpt.parent),
+    )  # fmt: skip
+    loader = DataLoader(train, batch_size=conf.batch_size, shuffle=True, drop_last=len(train) > conf.batch_size)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*does not have many workers.*")
+        trainer.fit(module, loader)
+    ckpt.parent.mkdir(parents=True, exist_ok=True)
+    trainer.save_checkpoint(ckpt, weights_only=True)  # the attack is reused, never resumed
+    return module.eval()
+
+
+@register_benchmark(
+    "privacy",
+    PrivacyConfig,
+    x_label="budget",
+    lower_is_better=("psnr_in", "ssim_in", "keypoints_in_mask", "ink_in_mask"),
+    table_keys=("error_ratio@", "psnr_in@", "psnr_out@", "keypoints_in_mask@"),
+)
+def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> BenchmarkResult:
+    """Per budget: ``psnr_in/out``, ``ssim_in/out``, ``mae_in/out``, ``error_ratio``, ``keypoints_in_mask``,
+    ``ink_in_mask`` (means over audited images), a reconstruction grid and ``privacy_report.md``."""
+    check_probes(conf.probes, conf.yolo_weights)
+    if conf.size % 2**conf.depth:
+        raise ConfigError(f"benchmark.size must be a multiple of 2**depth = {2**conf.depth}, got {conf.size}")
+    need = max(budget(conf.size, conf.size, f) for f in conf.budgets.values())
+    if cache.extractor.max_keypoints < need:
+        raise ConfigError(f"the largest budget needs {need} keypoints: set benchmark.max_keypoints={need}")
+    attack_recs, audit_recs = _records(conf)
+    if not any(r["mask"].any() for r in audit_recs):
+        raise DataError("no audited image has pixels of the class: nothing to audit")
+    metrics: dict[str, float] = {}
+    rows: list[dict] = []
+    figures: dict[str, list[np.ndarray]] = {"original": [r["image"] for r in audit_recs[: conf.grid_images]]}
+    for bname, fraction in conf.budgets.items():
+        train_s, audit_s = _samples(cache, attack_recs, fraction), _samples(cache, audit_recs, fraction)
+        scale = SparseFeatureDataset.scale_for(train_s)
+        train = SparseFeatureDataset(train_s, scale, conf.with_score)
+        log.info("privacy %s: training the attack on %d images (%d keypoints each)", bname, len(train_s),
+                 len(train_s[0].features))  # fmt: skip
+        model = _attack(train, conf, out_dir / "attack" / f"{bname}.ckpt")
+        audit = SparseFeatureDataset(audit_s, scale, conf.with_score)
+        recons = []
+        with torch.no_grad():
+            for i, s in enumerate(audit_s):
+                item = audit[i]
+                rec = model(item["features"][None])[0]
+                recons.append((rec.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8))
+                row = {"image": s.name, "budget": bname} | masked_fidelity(rec, item["image"], item["mask"])
+                row |= feature_leakage(s.features.keypoints, s.features.descriptors, s.mask)
+                rows.append(row)
+        for key in (*PER_IMAGE, "keypoints_in_mask", "ink_in_mask"):
+            vals = np.array([r[key] for r in rows if r["budget"] == bname], float)
+            metrics[f"{key}@{bname}"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
+        figures[f"inversion@{bname}"] = recons[: conf.grid_images]
+        if "yolo" in conf.probes:
+            masks = [s.mask for s in audit_s]
+            for what, imgs in (("original", [s.image for s in audit_s]), ("inversion", recons)):
+                for k, v in person_detection_probe(imgs, masks, conf.yolo_weights).items():
+                    metrics[f"yolo_{k}_{what}@{bname}"] = v
+    metrics["images_audited"] = float(len(audit_recs))
+    _report(out_dir, conf, metrics)
+    info = {"attack_images": len(attack_recs), "audit_images": len(audit_recs), "budgets": dict(conf.budgets)}
+    return BenchmarkResult(metrics, rows, {}, info, figures)
+
+
+def _report(out_dir: Path, conf: PrivacyConfig, m: dict[str, float]) -> None:
+    lines = ["# Privacy audit", "", f"{int(m['images_audited'])} audited images, attack trained for {conf.steps} "
+             f"steps on {conf.num_attack if conf.source == 'synthetic' else 'the attack folder'} other images.", "",
+             "| budget | PSNR in / out (dB) | SSIM in / out | MAE in / out | error ratio in/out | keypoints in mask | "
+             "descriptor ink in mask |", "|---|---|---|---|---:|---:|---:|"]  # fmt: skip
+    for b in conf.budgets:
+        g = lambda k, b=b: m[f"{k}@{b}"]  # noqa: E731
+        lines.append(
+            f"| {b} | {g('psnr_in'):.2f} / {g('psnr_out'):.2f} | {g('ssim_in'):.3f} / {g('ssim_out'):.3f} | "
+            f"{g('mae_in'):.4f} / {g('mae_out'):.4f} | {g('error_ratio'):.3f} | {g('keypoints_in_mask'):.2%} | "
+            f"{g('ink_in_mask'):.2%} |"
+        )
+    lines += ["", "Reconstructions: `grid_inversion@<budget>.png` (original | inversion).", ""]
+    (out_dir / "privacy_report.md").write_text("\n".join(lines))

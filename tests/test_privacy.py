@@ -1,0 +1,100 @@
+"""Privacy audit: the sparse feature image, budgets, masked metrics, the attack, and the benchmark end to end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from semavoid.cli.evaluate import evaluate
+from semavoid.errors import ConfigError, MissingResourceError
+from semavoid.features.descriptors import PatchDescriptor
+from semavoid.privacy.inversion import InversionUNet
+from semavoid.privacy.metrics import feature_leakage, masked_fidelity
+from semavoid.privacy.probes import check_probes, mask_boxes
+from semavoid.privacy.sparse import HKT, LKT, budget, sparse_feature_image
+
+from .conftest import compose_eval
+
+
+def test_budgets_are_the_papers_fractions_of_the_pixels():
+    assert budget(480, 640, LKT) == 829 and budget(480, 640, HKT) == 3287
+    assert budget(4, 4, LKT) == 1  # never zero
+    with pytest.raises(ConfigError):
+        budget(10, 10, 0.0)
+
+
+def test_sparse_feature_image_places_each_descriptor_at_its_pixel():
+    kp = np.array([[1.2, 2.0], [0.6, 2.4], [3.0, 0.0]], np.float32)  # the first two round to pixel (x=1, y=2)
+    desc = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], np.float32)
+    img = sparse_feature_image(kp, desc, 4, 5, scores=np.array([9.0, 8.0, 7.0]))
+    assert img.shape == (4, 4, 5)  # D=2 + occupancy + score rank
+    assert img[:, 2, 1].tolist() == [1.0, 4.0, 1.0, 1.0]  # the better of the two keypoints wins the pixel
+    assert img[:, 0, 3].tolist() == pytest.approx([3.0, 6.0, 1.0, 1 / 3])
+    assert img[2].sum() == 2  # two occupied pixels, zeros elsewhere
+    assert sparse_feature_image(np.zeros((0, 2)), np.zeros((8, 0)), 3, 3).abs().sum() == 0
+
+
+def test_masked_fidelity_separates_the_class_from_the_rest():
+    torch.manual_seed(0)
+    target = torch.rand(3, 32, 32)
+    mask = torch.zeros(32, 32, dtype=torch.bool)
+    mask[:, :16] = True
+    recon = target.clone()
+    recon[:, :, :16] = 0.5  # the class is lost, the rest perfect... almost
+    recon[:, :, 16:] += 0.01
+    m = masked_fidelity(recon, target, mask)
+    assert m["mae_out"] == pytest.approx(0.01, abs=1e-6) and m["psnr_out"] == pytest.approx(40.0, abs=0.01)
+    assert m["mae_in"] == pytest.approx(float((target[:, :, :16] - 0.5).abs().mean()), rel=1e-5)
+    assert m["error_ratio"] == pytest.approx(m["mae_in"] / 0.01, rel=1e-4) and m["ssim_in"] < m["ssim_out"]
+    assert math.isnan(masked_fidelity(recon, target, torch.zeros(32, 32, dtype=torch.bool))["psnr_in"])
+
+
+def test_feature_leakage_counts_keypoints_and_descriptor_ink():
+    mask = np.zeros((10, 10), bool)
+    mask[:, :5] = True
+    kp = np.array([[1.0, 1.0], [7.0, 1.0], [2.0, 8.0], [9.0, 9.0]])
+    desc = np.array([[3.0, 1.0, 1.0, 1.0]])  # ink 3 + 1 inside, of 6
+    assert feature_leakage(kp, desc, mask) == {"keypoints_in_mask": 0.5, "ink_in_mask": pytest.approx(4 / 6)}
+
+
+def test_patch_descriptor_and_unet_shapes():
+    img = (np.arange(6 * 7 * 3) % 255).astype(np.uint8).reshape(6, 7, 3)
+    d, kept = PatchDescriptor(3).describe(img, np.array([[0.0, 0.0], [3.0, 2.0]]))
+    assert d.shape == (27, 2) and kept.all()
+    assert np.allclose(d[:, 1].reshape(3, 3, 3)[1, 1], img[2, 3] / 255)  # the centre pixel is the keypoint's
+    outs = InversionUNet(10, base=8, depth=2)(torch.rand(2, 10, 16, 24))
+    assert [tuple(o.shape) for o in outs] == [(2, 3, 4, 6), (2, 3, 8, 12), (2, 3, 16, 24)]
+
+
+def test_probes_say_what_is_missing():
+    with pytest.raises(ConfigError, match="not implemented"):
+        check_probes(["reid"], "")
+    try:
+        import ultralytics  # noqa: F401
+    except ImportError:
+        with pytest.raises(MissingResourceError, match=r"semavoid\[seg\]"):
+            check_probes(["yolo"], "yolov8x.pt")
+    boxes = mask_boxes(np.pad(np.ones((5, 6), bool), 3))
+    assert boxes.tolist() == [[3.0, 3.0, 9.0, 8.0]]
+
+
+def test_privacy_benchmark_runs_end_to_end(tmp_path):
+    over = [
+        "+benchmark=privacy", "benchmark.size=32", "benchmark.num_attack=16", "benchmark.num_audit=4",
+        "benchmark.steps=5", "benchmark.base_channels=8", "benchmark.depth=2", "benchmark.budgets={hkt: 0.05}",
+        "compare=[demo_teacher,demo_student]", "compare_overrides={descriptor: {name: patch, size: 3}}",
+    ]  # fmt: skip
+    res = evaluate(compose_eval(over, str(tmp_path)))
+    for label in ("demo-teacher", "demo-student"):
+        m = res[label]
+        assert {"psnr_in@hkt", "psnr_out@hkt", "error_ratio@hkt", "ink_in_mask@hkt"} <= set(m)
+        assert (tmp_path / label / "privacy_report.md").is_file()
+        assert (tmp_path / label / "attack" / "hkt.ckpt").is_file()
+    assert (tmp_path / "grid_inversion@hkt.png").is_file() and "error_ratio@hkt" in (
+        tmp_path / "comparison.md"
+    ).read_text()
+    again = evaluate(compose_eval(over, str(tmp_path)))  # the attack checkpoint and the features are reused
+    assert again["demo-teacher"]["psnr_in@hkt"] == pytest.approx(res["demo-teacher"]["psnr_in@hkt"])
