@@ -97,7 +97,8 @@ def main() -> None:
     print(f"  base     batch {b}: {1000 * med('base', b, 's_per_image'):8.1f} ms/image "
           f"({1 / med('base', b, 's_per_image'):.2f} vs {1 / base:.2f} images/s at batch 1)")  # fmt: skip
     print(f"distilled/base latency ratio: {student / base:.3f} (same architecture: 1.00 +- 0.03 expected)")
-    print(f"+SN overhead: {sn / base:.3f}x the base latency (+{100 * (sn / base - 1):.1f}%), peak RSS ratio "
+    print("+SN masks: semavoid's LiteSegNet, UNTRAINED (random weights: the latency is real, the masks are not)")
+    print(f"+SN overhead: {sn / base:.3f}x the base latency ({100 * (sn / base - 1):+.1f}%), peak RSS ratio "
           f"{med('base+SN', 1, 'peak_rss_mib') / med('base', 1, 'peak_rss_mib'):.3f}")  # fmt: skip
 
 

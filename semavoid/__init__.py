@@ -8,10 +8,18 @@ Entry points as functions: :func:`train` (what ``semavoid`` runs) and :func:`eva
 on a config composed with Hydra's compose API from the ``semavoid.conf`` module.
 """
 
-from .callbacks import AvoidanceRate, KeypointOverlays
+from .callbacks import AvoidanceRate, KeypointOverlays, render_overlays
 from .cli.evaluate import evaluate
 from .cli.train import train
-from .data import SemanticDataModule, SyntheticScenes, folder_datamodule, folder_records, synthetic_datamodule
+from .data import (
+    SceneConfig,
+    SemanticDataModule,
+    SyntheticScenes,
+    folder_datamodule,
+    folder_records,
+    render_scene,
+    synthetic_datamodule,
+)
 from .detectors import (
     ClassicalDetector,
     DeDoDeL,
@@ -21,6 +29,7 @@ from .detectors import (
     load_detector,
     load_detector_weights,
     register_detector,
+    response_to_logits,
 )
 from .distill import DistillationModule, WarmupPlateau
 from .errors import ConfigError, DataError, MissingResourceError, SemavoidError
@@ -30,11 +39,20 @@ from .eval.registry import BenchmarkResult, register_benchmark
 from .features import FeatureMethod, Features, SemanticFilter, build_features, register_features
 from .keypoints import kept_fraction, on_mask_fraction, select_keypoints
 from .losses import mask_probability_mass, masked_distillation_kl, masked_kl_per_image
-from .masks import CocoMaskSource, FolderMaskSource, MaskSource, SyntheticMaskSource
+from .masks import CocoMaskSource, FolderMaskSource, MaskSource, SegNetMaskSource, SyntheticMaskSource
+from .viz import draw_keypoints, line_plot, overlay_grid
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "SceneConfig",
+    "SegNetMaskSource",
+    "draw_keypoints",
+    "line_plot",
+    "overlay_grid",
+    "render_overlays",
+    "render_scene",
+    "response_to_logits",
     "AvoidanceRate",
     "BenchmarkResult",
     "CocoMaskSource",

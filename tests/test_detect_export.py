@@ -87,7 +87,7 @@ def test_detect_writes_the_hloc_layout_appends_and_skips_bad_files(images, tmp_p
         g = f["sub"]["gray.png"]
         assert g["keypoints"].shape == (100, 2) and g["keypoints"].dtype == np.float32
         assert g["scores"].shape == (100,) and g["descriptors"].shape == (128, 100)
-        assert g["descriptors"].dtype == np.float32 and list(g.attrs["image_size"]) == [300, 200]
+        assert g["descriptors"].dtype == np.float32 and list(g["image_size"][()]) == [300, 200]
         kp = g["keypoints"][()]
         assert kp[:, 0].max() < 300 and kp[:, 1].max() < 200  # original pixels
         first = f["a.jpg"]["keypoints"][()]
@@ -162,3 +162,45 @@ def test_detect_and_export_clis(images, tmp_path):
     assert (tmp_path / "e" / "s.safetensors").is_file()
     r = run_cli(["export", "checkpoint=demo-student", "outt=x"], tmp_path)
     assert r.returncode == 2 and "valid keys" in r.stderr
+
+
+def test_load_detector_takes_the_student_of_a_training_checkpoint(tmp_path, tiny_datamodule):
+    import lightning as L
+
+    spec = {"name": "tiny_cnn", "width": 4}
+    module = semavoid.DistillationModule(
+        semavoid.build_detector(spec), semavoid.build_detector(spec), student_init="scratch", student_spec=spec
+    )
+    trainer = L.Trainer(max_steps=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, limit_val_batches=0, default_root_dir=str(tmp_path))  # fmt: skip
+    trainer.fit(module, datamodule=tiny_datamodule)
+    trainer.save_checkpoint(tmp_path / "run.ckpt")
+    x = torch.rand(1, 3, 32, 32)
+    det = semavoid.load_detector(tmp_path / "run.ckpt")  # the architecture comes from the checkpoint's hparams
+    assert torch.allclose(det(x), module.student.eval()(x))
+    from semavoid.cli.export import ExportConfig, export
+
+    report = export(ExportConfig(checkpoint=str(tmp_path / "run.ckpt"), out=str(tmp_path / "exp" / "s"), onnx=False))
+    assert report["spec"] == spec and torch.allclose(
+        semavoid.load_detector(tmp_path / "exp" / "s.safetensors")(x), det(x)
+    )
+
+
+def test_bad_weight_files_are_clear_errors(tmp_path):
+    (tmp_path / "bad.safetensors").write_bytes(b"\x00" * 20)
+    with pytest.raises(DataError, match="cannot read"):
+        semavoid.load_detector(tmp_path / "bad.safetensors")
+    export_state_dict(semavoid.load_detector("demo-teacher"), {"name": "tiny_cnn"}, tmp_path / "t")
+    (tmp_path / "t.json").write_text("{not json")
+    with pytest.raises(DataError, match="not valid JSON"):
+        semavoid.load_detector(tmp_path / "t.pth")
+
+
+def test_appending_with_another_detector_is_refused(images, tmp_path):
+    items = [it for it in list_images(images) if it[0] == "a.jpg"]
+    out = tmp_path / "f.h5"
+    detect_folder(DetectorFeatures(semavoid.load_detector("demo-teacher"), None, max_keypoints=20), items, out)
+    other = DetectorFeatures(semavoid.load_detector("demo-student"), None, max_keypoints=20)
+    with pytest.raises(ConfigError, match="another detector or settings"):
+        detect_folder(other, items, out)
+    assert detect_folder(other, items, out, overwrite=True).written == 1

@@ -24,9 +24,12 @@ def test_notebook_is_clean_and_portable(path):
     assert all(not c.get("outputs") and c.get("execution_count") is None for c in code), "strip the outputs"
     source = "".join("".join(c["source"]) for c in nb["cells"])
     assert not re.search(r"(/work/|/home/|/root/|/tmp/|C:\\\\)", source), "no paths of a particular machine"
-    imports = re.findall(r"^\s*(?:from|import) (semavoid[\w.]*)", source, re.M)
-    private = [m for m in imports if any(part.startswith("_") for part in m.split("."))]
-    assert not private, f"notebooks use the public API only: {private}"
+    # the public API is the top-level package: `import semavoid` and `semavoid.<name in __all__>`
+    assert not re.findall(r"^\s*from semavoid|^\s*import semavoid\.", source, re.M), "import semavoid only"
+    import semavoid
+
+    used = set(re.findall(r"\bsemavoid\.(\w+)", source)) - {"conf"}  # semavoid.conf: the Hydra config module
+    assert used <= set(semavoid.__all__), f"not public: {sorted(used - set(semavoid.__all__))}"
 
 
 @pytest.mark.slow

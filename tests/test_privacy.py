@@ -98,3 +98,25 @@ def test_privacy_benchmark_runs_end_to_end(tmp_path):
     ).read_text()
     again = evaluate(compose_eval(over, str(tmp_path)))  # the attack checkpoint and the features are reused
     assert again["demo-teacher"]["psnr_in@hkt"] == pytest.approx(res["demo-teacher"]["psnr_in@hkt"])
+
+
+def test_attack_and_audit_images_never_overlap_and_bad_settings_fail(tmp_path):
+    import cv2
+    from skimage import data as skdata
+
+    from semavoid.errors import DataError
+    from semavoid.privacy.data import check_disjoint, folder_split
+
+    for d in ("attack", "audit", "masks"):
+        (tmp_path / d).mkdir()
+    cv2.imwrite(str(tmp_path / "attack" / "x.png"), skdata.camera()[:64, :64])
+    cv2.imwrite(str(tmp_path / "audit" / "y.png"), skdata.camera()[:64, :64])  # the same picture, another name
+    cv2.imwrite(str(tmp_path / "masks" / "y.png"), np.full((64, 64), 255, np.uint8))
+    attack = folder_split(str(tmp_path / "attack"), 32)
+    audit = folder_split(str(tmp_path / "audit"), 32, str(tmp_path / "masks"), {"person": 255}, ["person"])
+    assert audit[0]["image"].shape == (32, 32, 3) and audit[0]["mask"].all()
+    with pytest.raises(DataError, match="both in the attacker's training set and in the audited set"):
+        check_disjoint(attack, audit)
+    for bad in ("benchmark.num_attack=0", "benchmark.budgets.lkt=2.0", "benchmark.size=30"):
+        with pytest.raises(ConfigError):
+            evaluate(compose_eval(["+benchmark=privacy", "features=demo_teacher", bad], str(tmp_path / "o")))

@@ -9,9 +9,9 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-from ..detectors.export import export_onnx, export_state_dict
+from ..detectors.export import export_onnx, export_state_dict, onnx_available
 from ..detectors.loading import load_detector, read_detector_file
-from ..errors import ConfigError, SemavoidError
+from ..errors import ConfigError, MissingResourceError, SemavoidError
 from .common import ensure_writable, report_and_exit
 
 __all__ = ["ExportConfig", "export", "main"]
@@ -25,7 +25,8 @@ class ExportConfig:
         checkpoint: a DistillationModule checkpoint, an exported student (``.pth``/``.safetensors``) or a weight name.
         out: output path without suffix; ``.pth``, ``.safetensors``, ``.json`` (and ``.onnx``) are written.
         onnx: also export ONNX and check it with onnxruntime.
-        detector: the architecture when the file does not say, e.g. ``dedode_l``.
+        detector: the architecture when the file does not say: a name (``dedode_l``) or a JSON config
+            (``'{"name": "tiny_cnn", "width": 8}'``).
         height, width: the ONNX parity-check size (rounded to the detector's stride).
     """
 
@@ -39,10 +40,17 @@ class ExportConfig:
 
 def export(conf: ExportConfig) -> dict[str, Any]:
     """Run the export; return what was written (and the ONNX parity)."""
-    arch = {"name": conf.detector} if conf.detector else None
+    if conf.onnx and not onnx_available():  # before writing anything
+        raise MissingResourceError(
+            'onnx=true needs onnx and onnxruntime: pip install "semavoid[export]" (or onnx=false)'
+        )
+    arch = None
+    if conf.detector:
+        arch = json.loads(conf.detector) if conf.detector.lstrip().startswith("{") else {"name": conf.detector}
     det = load_detector(conf.checkpoint, detector=arch)
     path = Path(conf.checkpoint)
-    spec = (read_detector_file(path)[1] if path.is_file() else None) or arch or {"name": _registered_name(det)}
+    # the architecture the detector was built from: the override, else what the file says, else its class
+    spec = arch or (read_detector_file(path)[1] if path.is_file() else None) or {"name": _registered_name(det)}
     ensure_writable(Path(conf.out).parent)
     spec = {k: v for k, v in dict(spec).items() if k != "weights"}
     report: dict[str, Any] = {"files": [str(p) for p in export_state_dict(det, spec, conf.out)], "spec": spec}

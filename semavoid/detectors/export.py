@@ -14,14 +14,14 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ..errors import MissingResourceError
+from ..errors import DataError, MissingResourceError
 from .base import Detector
 from .io import weights_module
 from .loading import SPEC_KEY, spec_sidecar
 
 log = logging.getLogger("semavoid")
 
-__all__ = ["export_state_dict", "export_onnx", "OnnxLogits"]
+__all__ = ["export_state_dict", "export_onnx", "onnx_available", "OnnxLogits"]
 
 
 def export_state_dict(detector: Detector, spec: Mapping[str, Any], out: str | Path) -> list[Path]:
@@ -75,6 +75,37 @@ def export_onnx(detector: Detector, out: str | Path, sample_hw: tuple[int, int] 
     path = Path(out).with_suffix(".onnx")
     path.parent.mkdir(parents=True, exist_ok=True)
     axes = {0: "batch", 2: "height", 3: "width"}
+    try:
+        _export(wrapper, path, h, w, axes)
+        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # an operator the exporter or onnxruntime does not support
+        raise DataError(
+            f"ONNX export is not possible for {type(detector).__name__}: {str(exc).splitlines()[0][:300]}; "
+            "the .pth/.safetensors files are written (use onnx=false to skip ONNX)"
+        ) from None
+    worst, shapes = 0.0, []
+    for b, (hh, ww) in ((1, (h, w)), (2, (h + 2 * m, w + m))):
+        x = torch.rand(b, 3, hh, ww)
+        with torch.no_grad():
+            ref = detector(x).numpy()  # the detector's own forward, not the wrapper: any drift shows here
+        got = session.run(None, {"images": x.numpy()})[0]
+        worst = max(worst, float(np.abs(got - ref).max()))
+        shapes.append([b, 3, hh, ww])
+    log.info("ONNX %s: max |onnxruntime - torch| = %.3g on %s", path, worst, shapes)
+    return {"path": str(path), "max_abs_diff": worst, "checked_shapes": shapes}
+
+
+def onnx_available() -> bool:
+    """Whether onnx and onnxruntime are installed (``pip install "semavoid[export]"``)."""
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _export(wrapper: nn.Module, path: Path, h: int, w: int, axes: dict[int, str]) -> None:
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's deprecation and tracer notes say nothing about this graph
         torch.onnx.export(
@@ -87,14 +118,3 @@ def export_onnx(detector: Detector, out: str | Path, sample_hw: tuple[int, int] 
             opset_version=17,
             dynamo=False,  # the TorchScript exporter needs no extra package and handles these convolutional nets
         )
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    worst, shapes = 0.0, []
-    for b, (hh, ww) in ((1, (h, w)), (2, (h + 2 * m, w + m))):
-        x = torch.rand(b, 3, hh, ww)
-        with torch.no_grad():
-            ref = wrapper(x).numpy()
-        got = session.run(None, {"images": x.numpy()})[0]
-        worst = max(worst, float(np.abs(got - ref).max()))
-        shapes.append([b, 3, hh, ww])
-    log.info("ONNX %s: max |onnxruntime - torch| = %.3g on %s", path, worst, shapes)
-    return {"path": str(path), "max_abs_diff": worst, "checked_shapes": shapes}

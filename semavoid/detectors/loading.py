@@ -30,17 +30,23 @@ def read_detector_file(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, A
     if path.suffix == ".safetensors":
         from safetensors import safe_open
 
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-            state = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118  (safe_open has no __iter__)
-        spec = json.loads(meta[SPEC_KEY]) if SPEC_KEY in meta else None
+        try:
+            with safe_open(str(path), framework="pt") as f:
+                meta = f.metadata() or {}
+                state = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118  (safe_open has no __iter__)
+            spec = json.loads(meta[SPEC_KEY]) if SPEC_KEY in meta else None
+        except Exception as exc:  # SafetensorError, JSONDecodeError
+            raise DataError(f"cannot read {path} as safetensors with a semavoid spec: {exc}") from None
         return state, spec
     obj = read_state_dict(path)
     spec = None
     if isinstance(obj, dict) and isinstance(obj.get("hyper_parameters"), dict):  # a DistillationModule checkpoint
         spec = obj["hyper_parameters"].get("student_spec")
     if spec is None and spec_sidecar(path).is_file():
-        spec = json.loads(spec_sidecar(path).read_text())
+        try:
+            spec = json.loads(spec_sidecar(path).read_text())
+        except json.JSONDecodeError as exc:
+            raise DataError(f"{spec_sidecar(path)} is not valid JSON ({exc}); fix or delete it") from None
     return extract_state_dict(obj), spec
 
 

@@ -3,9 +3,10 @@ the avoided class it reconstructs on images it never saw (inside vs outside the 
 
 from __future__ import annotations
 
+import json
 import logging
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import lightning as L
@@ -53,6 +54,19 @@ class PrivacyConfig:
     probes: list[str] = field(default_factory=list)
     yolo_weights: str = ""
     max_keypoints: int = 200000
+    accelerator: str = "cpu"
+
+
+def _check(conf: PrivacyConfig) -> None:
+    problems = []
+    if conf.num_attack < 1 or conf.num_audit < 1 or conf.batch_size < 1 or conf.steps < 1:
+        problems.append("num_attack, num_audit, batch_size and steps must be >= 1")
+    if not conf.budgets or any(not 0 < f <= 1 for f in conf.budgets.values()):
+        problems.append(f"budgets must map names to fractions of the pixels in (0, 1], got {dict(conf.budgets)}")
+    if conf.size % 2**conf.depth or conf.depth < 1:
+        problems.append(f"size must be a multiple of 2**depth = {2**conf.depth} (depth >= 1), got {conf.size}")
+    if problems:
+        raise ConfigError("benchmark: " + "; ".join(problems))
 
 
 def _records(conf: PrivacyConfig) -> tuple[list[dict], list[dict]]:
@@ -78,14 +92,16 @@ def _samples(cache: FeatureCache, records: list[dict], fraction: float) -> list[
     return out
 
 
-def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path) -> InversionModule:
+def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path, key: str) -> InversionModule:
+    """Train the attack, or reuse the checkpoint made with exactly the same settings, features and data."""
     channels = train[0]["features"].shape[0]
-    if conf.reuse_attack and ckpt.is_file():
+    key_file = ckpt.with_suffix(".json")
+    if conf.reuse_attack and ckpt.is_file() and key_file.is_file() and key_file.read_text() == key:
         log.info("privacy: reusing the attack %s", ckpt)
         return InversionModule.load_from_checkpoint(ckpt, weights_only=True).eval()
     module = InversionModule(channels, conf.base_channels, conf.depth, conf.lr)
     trainer = L.Trainer(
-        max_steps=conf.steps, accelerator="cpu", logger=False, enable_checkpointing=False,
+        max_steps=conf.steps, accelerator=conf.accelerator, logger=False, enable_checkpointing=False,
         enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0, default_root_dir=str(ckpt.parent),
     )  # fmt: skip
     loader = DataLoader(train, batch_size=conf.batch_size, shuffle=True, drop_last=len(train) > conf.batch_size)
@@ -94,7 +110,8 @@ def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path) -> Inv
         trainer.fit(module, loader)
     ckpt.parent.mkdir(parents=True, exist_ok=True)
     trainer.save_checkpoint(ckpt, weights_only=True)  # the attack is reused, never resumed
-    return module.eval()
+    key_file.write_text(key)
+    return module.eval().cpu()
 
 
 @register_benchmark(
@@ -107,9 +124,8 @@ def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path) -> Inv
 def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> BenchmarkResult:
     """Per budget: ``psnr_in/out``, ``ssim_in/out``, ``mae_in/out``, ``error_ratio``, ``keypoints_in_mask``,
     ``ink_in_mask`` (means over audited images), a reconstruction grid and ``privacy_report.md``."""
+    _check(conf)
     check_probes(conf.probes, conf.yolo_weights)
-    if conf.size % 2**conf.depth:
-        raise ConfigError(f"benchmark.size must be a multiple of 2**depth = {2**conf.depth}, got {conf.size}")
     need = max(budget(conf.size, conf.size, f) for f in conf.budgets.values())
     if cache.extractor.max_keypoints < need:
         raise ConfigError(f"the largest budget needs {need} keypoints: set benchmark.max_keypoints={need}")
@@ -125,7 +141,12 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
         train = SparseFeatureDataset(train_s, scale, conf.with_score)
         log.info("privacy %s: training the attack on %d images (%d keypoints each)", bname, len(train_s),
                  len(train_s[0].features))  # fmt: skip
-        model = _attack(train, conf, out_dir / "attack" / f"{bname}.ckpt")
+        key = json.dumps(
+            {"conf": {k: v for k, v in asdict(conf).items() if k not in ("grid_images", "probes", "yolo_weights",
+             "reuse_attack", "num_audit", "audit_images", "audit_masks", "mask_values")}, "fraction": fraction,
+             "scale": scale, "features": cache.identity}, sort_keys=True, default=str,
+        )  # fmt: skip
+        model = _attack(train, conf, out_dir / "attack" / f"{bname}.ckpt", key)
         audit = SparseFeatureDataset(audit_s, scale, conf.with_score)
         recons = []
         with torch.no_grad():

@@ -1,7 +1,7 @@
 """Extracted features cached in an HDF5 file in hloc's layout, so re-evaluation never re-extracts.
 
 Layout: one group per image name (``seq/1.ppm`` nests as in hloc) holding ``keypoints`` (N,2) x,y pixels,
-``scores`` (N,) and ``descriptors`` (D,N), plus the attribute ``image_size`` (W,H). The file's attribute
+``scores`` (N,), ``descriptors`` (D,N) and ``image_size`` (W,H). The file's attribute
 ``semavoid_identity`` (JSON) records the extractor's settings: opening a cache made with other settings fails
 instead of silently mixing features. A group is marked complete only after all its datasets are written, so a run
 killed mid-write redoes that one image and keeps the rest.
@@ -52,7 +52,7 @@ def write_features(
     g.create_dataset("keypoints", data=feats.keypoints)
     g.create_dataset("scores", data=feats.scores)
     g.create_dataset("descriptors", data=feats.descriptors)
-    g.attrs["image_size"] = np.array(image_size)
+    g.create_dataset("image_size", data=np.array(image_size))  # a dataset, as hloc writes and reads it
     for k, v in (attrs or {}).items():
         g.attrs[k] = v
     g.attrs[_DONE] = True
@@ -144,8 +144,8 @@ class FeatureCache:
         if name in self._sizes:
             return self._sizes[name]
         f = self._open()
-        if f is not None and name in f and "image_size" in f[name].attrs:
-            w, h = (int(v) for v in f[name].attrs["image_size"])
+        if f is not None and name in f and "image_size" in f[name]:
+            w, h = (int(v) for v in f[name]["image_size"][()])
             return w, h
         return None
 

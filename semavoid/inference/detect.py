@@ -8,6 +8,7 @@ is appended to (images already in it are skipped) unless ``overwrite``.
 from __future__ import annotations
 
 import glob
+import json
 import logging
 from collections import defaultdict
 from collections.abc import Sequence
@@ -20,7 +21,7 @@ import numpy as np
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
-from ..errors import DataError, MissingResourceError
+from ..errors import ConfigError, DataError, MissingResourceError
 from ..eval.cache import is_complete, write_features
 from ..features.base import Features
 from ..features.dense import DetectorFeatures
@@ -109,7 +110,7 @@ def detect_folder(
         method: the detector + descriptor and budget.
         items: ``[(name, path)]`` (see :func:`list_images`).
         output: the ``.h5`` file (hloc layout: ``keypoints`` (N,2) x,y original pixels, ``scores`` (N,),
-            ``descriptors`` (D,N), attribute ``image_size`` (W,H)).
+            ``descriptors`` (D,N), ``image_size`` (W,H)).
         mask_source: the ``+SN`` filter: no keypoint where its mask (record ``{name, height, width, image}``) is set.
         overlay_dir: write ``<name>.png`` with the keypoints drawn (and the mask tinted).
         batch_size: images per detector pass (same-size images only are batched together).
@@ -125,6 +126,15 @@ def detect_folder(
     except OSError as exc:
         raise DataError(f"cannot open {output} for writing ({exc}); give another output or overwrite=true") from None
     with f:
+        identity = json.dumps(method.identity(), sort_keys=True, default=str)
+        stored = f.attrs.get("semavoid_identity")
+        if stored is None:
+            f.attrs["semavoid_identity"] = identity
+        elif stored != identity:
+            raise ConfigError(
+                f"{output} holds features of another detector or settings:\n  file: {stored}\n  now:  {identity}\n"
+                "give another output, or overwrite=true to replace it"
+            )
         todo = [it for it in items if not is_complete(f, it[0])]
         report.already_present = len(items) - len(todo)
         loader = DataLoader(_Images(todo), batch_size=max(1, batch_size), num_workers=num_workers, collate_fn=list)

@@ -97,15 +97,21 @@ class SegNetMaskSource(MaskSource):
             name = str(model or "yolov8n-seg.pt")
             self.untrained = name.endswith((".yaml", ".yml"))  # built from its architecture file: random weights
             self.net = YOLO(name)
-            self._labels = tuple(str(v) for _, v in sorted(self.net.names.items()))
+            self._ids = {str(v): int(k) for k, v in self.net.names.items()}  # the model's own class ids
+            self._labels = tuple(self._ids)
         elif backend == "torch":
             self._labels = tuple(labels)
             self.net = model if isinstance(model, nn.Module) else LiteSegNet(len(self._labels))
             self.untrained = weights is None and not isinstance(model, nn.Module)
             if weights is not None:
-                from ..detectors.io import read_state_dict
+                from ..detectors.io import extract_state_dict, read_state_dict
 
-                self.net.load_state_dict(read_state_dict(weights))
+                try:
+                    self.net.load_state_dict(extract_state_dict(read_state_dict(weights), prefixes=()))
+                except RuntimeError as exc:
+                    raise DataError(
+                        f"segmentation weights {weights} do not fit the network: {str(exc)[:300]}"
+                    ) from None
             self.net.eval().to(self.device)
         else:
             raise ConfigError(f"backend must be 'ultralytics' or 'torch', got {backend!r}")
@@ -120,8 +126,8 @@ class SegNetMaskSource(MaskSource):
         if image is None:
             raise DataError(f"SegNetMaskSource needs the image in the record ({record.get('name')!r} has none)")
         h, w = image.shape[:2]
-        ids = [self._labels.index(a) for a in self.avoid]
         if self.backend == "ultralytics":
+            ids = [self._ids[a] for a in self.avoid]
             res = self.net.predict(
                 image[..., ::-1], conf=self.confidence, classes=ids, retina_masks=True, verbose=False
             )
@@ -129,6 +135,7 @@ class SegNetMaskSource(MaskSource):
             if masks is None:
                 return np.zeros((h, w), bool)
             return masks.data.cpu().numpy().astype(bool).any(0)[:h, :w]
+        ids = [self._labels.index(a) for a in self.avoid]
         with torch.no_grad():
             x = torch.from_numpy(np.ascontiguousarray(image)).to(self.device).permute(2, 0, 1)[None].float() / 255
             logits = F.interpolate(self.net(x), size=(h, w), mode="bilinear", align_corners=False)

@@ -29,3 +29,5 @@ grid_images: 4
 probes: []
 yolo_weights: ""
 max_keypoints: 200000
+# where the attack trains (cpu, gpu, auto)
+accelerator: cpu
