@@ -120,3 +120,19 @@ def test_attack_and_audit_images_never_overlap_and_bad_settings_fail(tmp_path):
     for bad in ("benchmark.num_attack=0", "benchmark.budgets.lkt=2.0", "benchmark.size=30"):
         with pytest.raises(ConfigError):
             evaluate(compose_eval(["+benchmark=privacy", "features=demo_teacher", bad], str(tmp_path / "o")))
+
+
+@pytest.mark.slow
+def test_the_attack_recovers_less_of_the_class_from_the_students_features(tmp_path):
+    # A reduced CPU version of the README's demonstration (64x64, 96 attack images, 150 steps; about 90 s):
+    # measured (seed 0) error ratio (MAE in the masks / outside): teacher 1.47, student 1.94; MAE outside 0.139 / 0.130.
+    over = [
+        "+benchmark=privacy", "benchmark.size=64", "benchmark.num_attack=96", "benchmark.num_audit=16",
+        "benchmark.steps=150", "benchmark.base_channels=8", "benchmark.budgets={hkt: 0.02}",
+        "compare=[demo_teacher,demo_student]", "compare_overrides={descriptor: {name: patch, size: 5}}",
+    ]  # fmt: skip
+    res = evaluate(compose_eval(over, str(tmp_path)))
+    t, s = res["demo-teacher"], res["demo-student"]
+    assert s["keypoints_in_mask@hkt"] < 0.02 < t["keypoints_in_mask@hkt"]
+    assert s["error_ratio@hkt"] > 1.15 * t["error_ratio@hkt"]
+    assert s["mae_in@hkt"] > t["mae_in@hkt"] and abs(s["mae_out@hkt"] - t["mae_out@hkt"]) < 0.03

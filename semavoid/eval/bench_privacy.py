@@ -99,12 +99,16 @@ def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path, key: s
     if conf.reuse_attack and ckpt.is_file() and key_file.is_file() and key_file.read_text() == key:
         log.info("privacy: reusing the attack %s", ckpt)
         return InversionModule.load_from_checkpoint(ckpt, weights_only=True).eval()
+    torch.manual_seed(conf.seed)  # the same attack for the same settings: reproducible audits
     module = InversionModule(channels, conf.base_channels, conf.depth, conf.lr)
     trainer = L.Trainer(
         max_steps=conf.steps, accelerator=conf.accelerator, logger=False, enable_checkpointing=False,
         enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0, default_root_dir=str(ckpt.parent),
     )  # fmt: skip
-    loader = DataLoader(train, batch_size=conf.batch_size, shuffle=True, drop_last=len(train) > conf.batch_size)
+    loader = DataLoader(
+        train, batch_size=conf.batch_size, shuffle=True, drop_last=len(train) > conf.batch_size,
+        generator=torch.Generator().manual_seed(conf.seed),
+    )  # fmt: skip
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", ".*does not have many workers.*")
         trainer.fit(module, loader)
