@@ -30,6 +30,27 @@ def tiny_datamodule():
     )
 
 
+def cpu_trainer(tmp_path, **kw):
+    """A quiet CPU Lightning Trainer for tests (4 steps, a 1-batch validation every 2 steps); ``kw`` overrides."""
+    import lightning as L
+
+    args = dict(
+        max_steps=4,
+        val_check_interval=2,
+        limit_val_batches=1,
+        check_val_every_n_epoch=None,
+        accelerator="cpu",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        default_root_dir=str(tmp_path),
+    )
+    args.update(kw)
+    return L.Trainer(**args)
+
+
 def compose_config(overrides: list[str], output_dir: str):
     """The training config exactly as the CLI composes it (package config module), with a fixed output dir."""
     with initialize_config_module("semavoid.conf", version_base="1.3"):

@@ -11,6 +11,8 @@ from semavoid.data import synthetic_datamodule
 from semavoid.detectors import Detector, build_detector
 from semavoid.distill import DistillationModule
 
+from .conftest import cpu_trainer
+
 
 def validate(module, dm, devices):
     trainer = L.Trainer(
@@ -45,20 +47,7 @@ def test_ddp_training_steps_run(tmp_path):
     spec = {"name": "tiny_cnn", "width": 4}
     module = DistillationModule(build_detector(spec), build_detector(spec))
     dm = synthetic_datamodule(size=32, num_train=16, num_val=4, num_test=2, batch_size=2, clutter=3)
-    trainer = L.Trainer(
-        accelerator="cpu",
-        devices=2,
-        strategy="ddp_spawn",
-        max_steps=3,
-        val_check_interval=2,
-        limit_val_batches=1,
-        check_val_every_n_epoch=None,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        default_root_dir=str(tmp_path),
-    )
+    trainer = cpu_trainer(tmp_path, devices=2, strategy="ddp_spawn", max_steps=3, num_sanity_val_steps=2)
     trainer.fit(module, datamodule=dm)
     # ddp_spawn trains in child processes; their logged metrics come back to this one
     metrics = trainer.callback_metrics
@@ -81,18 +70,7 @@ def test_ddp_nan_teacher_on_one_process_skips_the_step_on_every_process(tmp_path
     module = DistillationModule(NaNOnRankOne(), student, student_init="scratch")
     before = {k: v.clone() for k, v in student.state_dict().items()}
     dm = synthetic_datamodule(size=32, num_train=16, num_val=4, num_test=2, batch_size=2, clutter=3)
-    trainer = L.Trainer(
-        accelerator="cpu",
-        devices=2,
-        strategy="ddp_spawn",
-        max_steps=3,
-        limit_val_batches=0,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        default_root_dir=str(tmp_path),
-    )
+    trainer = cpu_trainer(tmp_path, devices=2, strategy="ddp_spawn", max_steps=3, limit_val_batches=0)
     trainer.fit(module, datamodule=dm)  # rank 0 alone stepping would desynchronise the replicas (or hang)
     assert trainer.callback_metrics["train/skipped_steps"] == 3  # the 3 steps ran, none updated the weights
     # ddp_spawn copies rank 0's weights back: unchanged, because rank 0 skipped too

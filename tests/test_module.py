@@ -1,4 +1,3 @@
-import lightning as L
 import pytest
 import torch
 
@@ -7,26 +6,11 @@ from semavoid.detectors import Detector, build_detector
 from semavoid.distill import DistillationModule, WarmupPlateau
 from semavoid.errors import ConfigError, DataError
 
+from .conftest import cpu_trainer as trainer
+
 
 def tiny(width=4):
     return build_detector({"name": "tiny_cnn", "width": width})
-
-
-def trainer(tmp_path, **kw):
-    args = dict(
-        max_steps=4,
-        val_check_interval=2,
-        limit_val_batches=1,
-        check_val_every_n_epoch=None,
-        accelerator="cpu",
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        num_sanity_val_steps=0,
-        default_root_dir=str(tmp_path),
-    )
-    args.update(kw)
-    return L.Trainer(**args)
 
 
 def test_student_init_from_teacher_copies_weights_and_scratch_does_not():
@@ -181,17 +165,7 @@ def test_skipped_steps_under_a_grad_scaler_neither_unscale_nor_step(tmp_path, ti
 
     m = DistillationModule(NaNEveryOtherBatch(), tiny(), student_init="scratch")
     scaler = torch.amp.GradScaler("cpu")
-    t = L.Trainer(
-        accelerator="cpu",
-        max_steps=4,
-        limit_val_batches=0,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        default_root_dir=str(tmp_path),
-        plugins=[MixedPrecision("16-mixed", "cpu", scaler=scaler)],
-    )
+    t = trainer(tmp_path, max_steps=4, limit_val_batches=0, plugins=[MixedPrecision("16-mixed", "cpu", scaler=scaler)])
     t.fit(m, datamodule=tiny_datamodule)
     assert m.skipped_steps == 2
     assert {int(s["step"]) for s in t.optimizers[0].state.values()} == {2}  # AdamW stepped on the 2 good batches
