@@ -158,3 +158,14 @@ def test_avoidance_on_coco_counts_unreadable_images(tmp_path):
     assert sorted(info["skipped"]) == ["corrupt.jpg", "empty.jpg"]
     with pytest.raises(DataError, match="no image of the coco data has >= 90%"):
         evaluate(compose_eval([*over, "benchmark.min_fraction=0.9"], str(tmp_path / "o2")))
+
+
+def test_a_bad_sn_mask_source_is_our_error_not_a_hydra_traceback(tmp_path):
+    masks = (
+        "{_target_: semavoid.masks.FolderMaskSource, root: "
+        + str(tmp_path / "nope")
+        + ", classes: {person: 1}, avoid: [person]}"
+    )
+    over = [*SYNTH, "features=demo_teacher", "sn=true", f"semantic_filter.masks={masks}"]
+    with pytest.raises(MissingResourceError, match="mask folder not found"):
+        evaluate(compose_eval(over, str(tmp_path / "out")))

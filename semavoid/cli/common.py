@@ -4,10 +4,26 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
+
+from hydra.utils import instantiate
 
 from ..errors import ConfigError, SemavoidError
 
-__all__ = ["ensure_writable", "one_line", "report_and_exit"]
+__all__ = ["ensure_writable", "instantiate_config", "one_line", "report_and_exit"]
+
+
+def instantiate_config(node: Any) -> Any:
+    """Hydra's ``instantiate``, re-raising semavoid's own errors unwrapped so the CLIs report them in one line."""
+    try:
+        return instantiate(node)
+    except Exception as exc:
+        cause: BaseException | None = exc
+        while cause is not None and not isinstance(cause, SemavoidError):
+            cause = cause.__cause__ or cause.__context__
+        if cause is not None:
+            raise cause from None
+        raise
 
 
 def ensure_writable(out_dir: Path) -> None:

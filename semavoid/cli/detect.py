@@ -13,8 +13,7 @@ from ..detectors.loading import load_detector
 from ..errors import ConfigError, SemavoidError
 from ..features.dense import DetectorFeatures
 from ..inference import DetectionReport, detect_folder, list_images
-from .common import report_and_exit
-from .train import _instantiate
+from .common import instantiate_config, report_and_exit
 
 log = logging.getLogger("semavoid")
 
@@ -54,7 +53,7 @@ def detect(cfg: DictConfig) -> DetectionReport:
     method = DetectorFeatures(
         det, _descriptor(cfg.descriptor), cfg.max_keypoints, nms=cfg.nms, border=cfg.border, device=cfg.device
     )
-    masks = _instantiate(cfg.sn) if cfg.sn is not None else None
+    masks = instantiate_config(cfg.sn) if cfg.sn is not None else None
     if getattr(masks, "untrained", False):
         log.warning("the +SN masks come from an UNTRAINED segmentation network (no weights given): timing only")
     report = detect_folder(

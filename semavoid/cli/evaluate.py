@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from ..errors import ConfigError, SemavoidError
@@ -21,7 +20,7 @@ from ..eval.cache import FeatureCache
 from ..eval.registry import Benchmark, BenchmarkResult, benchmark_config, get_benchmark
 from ..eval.report import comparison_table, write_curves, write_figures, write_result
 from ..features import GroundTruthMasker, PlainExtractor, SemanticFilter, build_features
-from .common import ensure_writable, report_and_exit
+from .common import ensure_writable, instantiate_config, report_and_exit
 
 log = logging.getLogger("semavoid.eval")
 
@@ -38,7 +37,7 @@ def _masker(spec: DictConfig) -> Any:
     if masks == "gt":
         return GroundTruthMasker(dilate=int(spec.get("dilate", 0)))
     if isinstance(masks, DictConfig) and "_target_" in masks:
-        return instantiate(masks)  # any MaskSource, e.g. a folder of masks a segmentation network predicted
+        return instantiate_config(masks)  # any MaskSource, e.g. a folder of masks a segmentation network predicted
     raise ConfigError(f"semantic_filter.masks must be 'gt' or a mask-source config with _target_, got {masks!r}")
 
 

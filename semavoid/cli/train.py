@@ -13,7 +13,6 @@ from typing import Any
 import hydra
 import lightning as L
 import torch
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from ..config import MetricsConfig, StudentConfig, section, validate_train_config
@@ -26,24 +25,11 @@ from ..distill.checkpoint_io import AtomicCheckpointIO
 from ..distill.module import DistillationModule
 from ..errors import ConfigError, DataError, MissingResourceError, SemavoidError
 from ..eval.summary import format_summary, write_summary
-from .common import ensure_writable, report_and_exit
+from .common import ensure_writable, instantiate_config, report_and_exit
 
 log = logging.getLogger("semavoid")
 
 __all__ = ["train", "main"]
-
-
-def _instantiate(node: Any) -> Any:
-    """hydra's instantiate, re-raising our own errors unwrapped so the CLI reports them in one line."""
-    try:
-        return instantiate(node)
-    except Exception as exc:
-        cause: BaseException | None = exc
-        while cause is not None and not isinstance(cause, SemavoidError):
-            cause = cause.__cause__ or cause.__context__
-        if cause is not None:
-            raise cause from None
-        raise
 
 
 def _resume_path(ckpt_path: str | None, out_dir: Path) -> str | None:
@@ -78,7 +64,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     student_cfg = section(cfg.student, StudentConfig, "student")
     student_spec = OmegaConf.to_container(cfg.student.detector, resolve=True)
     student = build_detector(student_spec, load_weights=False)  # weights come from the teacher or from scratch
-    datamodule = _instantiate(cfg.data)
+    datamodule = instantiate_config(cfg.data)
     module = DistillationModule(
         teacher,
         student,
@@ -89,8 +75,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         augment=BatchAugment(**cfg.augment),
         save_teacher=bool(cfg.get("save_teacher", False)),
     )
-    callbacks = [_instantiate(c) for c in (cfg.callbacks or {}).values() if c is not None]
-    logger = _instantiate(cfg.logger) if cfg.get("logger") else False
+    callbacks = [instantiate_config(c) for c in (cfg.callbacks or {}).values() if c is not None]
+    logger = instantiate_config(cfg.logger) if cfg.get("logger") else False
     trainer = L.Trainer(
         **OmegaConf.to_container(cfg.trainer, resolve=True),
         callbacks=callbacks,
