@@ -8,6 +8,7 @@ Entry points as functions: :func:`train` (what ``semavoid`` runs) and :func:`eva
 on a config composed with Hydra's compose API from the ``semavoid.conf`` module.
 """
 
+from . import _torchvision  # noqa: F401  (first: it lets lightning import next to a mismatched torchvision)
 from .callbacks import AvoidanceRate, KeypointOverlays, render_overlays
 from .cli.evaluate import evaluate
 from .cli.train import train

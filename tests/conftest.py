@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -12,6 +15,31 @@ from semavoid.data import synthetic_datamodule
 
 os.environ.setdefault("OMP_NUM_THREADS", "2")
 torch.set_num_threads(2)
+
+# The optional back-ends (ultralytics, torchreid and the torchvision they import) are installed apart, in .extras/
+# (README's test command), and put on sys.path only by the tests that use them: a torchvision whose compiled ops
+# do not load kills `import lightning` in every process that imports it before semavoid (DDP's spawned workers do).
+EXTRAS = Path(__file__).resolve().parents[1] / ".extras"
+
+
+def has_extra(module: str) -> bool:
+    """Whether ``module`` is importable, from the environment or from ``.extras/``."""
+    return importlib.util.find_spec(module) is not None or (EXTRAS / module).is_dir()
+
+
+@pytest.fixture
+def extras():
+    """``.extras/`` on sys.path for one test (torchvision guarded first); the env for subprocesses that need it."""
+    from semavoid._torchvision import guard_import
+
+    added = EXTRAS.is_dir() and str(EXTRAS) not in sys.path
+    if added:
+        sys.path.insert(0, str(EXTRAS))
+        importlib.invalidate_caches()
+    guard_import()
+    yield {"PYTHONPATH": os.pathsep.join(p for p in (str(EXTRAS), os.environ.get("PYTHONPATH")) if p)}
+    if added:
+        sys.path.remove(str(EXTRAS))
 
 
 @pytest.fixture

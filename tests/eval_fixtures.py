@@ -37,3 +37,39 @@ def write_voc(root: Path) -> dict[str, float]:
         cv2.imwrite(str(root / "JPEGImages" / f"{stem}.jpg"), img)
         fractions[stem] = float((labels == 15).mean())
     return fractions
+
+
+# three identities, each a distinct outfit (top colour, bottom colour), RGB
+OUTFITS = {1: ((220, 30, 30), (30, 30, 200)), 2: ((30, 200, 40), (240, 240, 240)), 3: ((250, 200, 0), (90, 40, 10))}
+
+
+def write_prw(root: Path, seed: int = 0) -> dict[str, int]:
+    """A PRW-layout folder: 6 frames (160x240) from two cameras, each showing the three identities of ``OUTFITS``
+    (and one person of unknown identity, id -2) on a textured background; queries are camera 1's persons."""
+    from scipy.io import savemat
+
+    rng = np.random.default_rng(seed)
+    (root / "frames").mkdir(parents=True)
+    (root / "annotations").mkdir()
+    names, queries = [], []
+    for cam in (1, 2):
+        for t in range(1, 4):
+            name = f"c{cam}s1_{t:06d}"
+            bg = cv2.resize(skdata.brick(), (240, 160))
+            img = np.stack([bg] * 3, -1).astype(np.uint8)
+            rows = []
+            xs = rng.permutation([52, 90, 128, 166])
+            for pid, x in zip([1, 2, 3, -2], xs):
+                y, w, h = int(rng.integers(40, 70)), 22, 70
+                top, bottom = OUTFITS.get(pid, ((128, 128, 128), (128, 128, 128)))
+                img[y : y + h // 2, x : x + w] = top
+                img[y + h // 2 : y + h, x : x + w] = bottom
+                rows.append([pid, x, y, w, h])
+                if cam == 1 and pid > 0 and t <= 2:
+                    queries.append(f"{pid} {x} {y} {w} {h} {name}")
+            cv2.imwrite(str(root / "frames" / f"{name}.jpg"), img[..., ::-1])
+            savemat(str(root / "annotations" / f"{name}.jpg.mat"), {"box_new": np.array(rows, np.float64)})
+            names.append(name)
+    savemat(str(root / "frame_test.mat"), {"img_index_test": np.array(names, dtype=object).reshape(-1, 1)})
+    (root / "query_info.txt").write_text("\n".join(queries) + "\n")
+    return {"frames": len(names), "queries": len(queries), "gallery": 3 * len(names)}

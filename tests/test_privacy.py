@@ -70,8 +70,10 @@ def test_patch_descriptor_and_unet_shapes():
 
 
 def test_probes_say_what_is_missing():
-    with pytest.raises(ConfigError, match="not implemented"):
+    with pytest.raises(ConfigError, match="source=prw"):
         check_probes(["reid"], "")
+    with pytest.raises(ConfigError, match="unknown probe"):
+        check_probes(["osnet"], "")
     try:
         import ultralytics  # noqa: F401
     except ImportError:
@@ -136,3 +138,55 @@ def test_the_attack_recovers_less_of_the_class_from_the_students_features(tmp_pa
     assert s["keypoints_in_mask@hkt"] < 0.02 < t["keypoints_in_mask@hkt"]
     assert s["error_ratio@hkt"] > 1.15 * t["error_ratio@hkt"]
     assert s["mae_in@hkt"] > t["mae_in@hkt"] and abs(s["mae_out@hkt"] - t["mae_out@hkt"]) < 0.03
+
+
+def _vgg16_file(tmp_path):
+    """A randomly initialised VGG16 in torchvision's key layout (the layout of vgg16-397923af.pth)."""
+    from semavoid.privacy.perceptual import VGG16Features
+
+    torch.manual_seed(0)
+    net = VGG16Features(["relu5_3"])  # every conv layer
+    state = {k: v for k, v in net.state_dict().items()} | {"classifier.0.weight": torch.zeros(2, 2)}
+    torch.save(state, tmp_path / "vgg16.pth")
+    return tmp_path / "vgg16.pth", net
+
+
+def test_vgg16_layout_is_torchvisions_and_the_perceptual_loss_loads_it(tmp_path, extras):
+    from semavoid.privacy.perceptual import PerceptualLoss
+
+    path, full = _vgg16_file(tmp_path)
+    try:
+        import torchvision
+
+        tv = torchvision.models.vgg16(weights=None).features.state_dict()
+        assert {f"features.{k}": v.shape for k, v in tv.items()} == {k: v.shape for k, v in full.state_dict().items()}
+    except ImportError:
+        pass
+    loss = PerceptualLoss(str(path), ["relu1_2", "relu3_3"])
+    x = torch.rand(2, 3, 32, 32)
+    taps = loss.vgg(x)
+    assert [t.shape[1] for t in taps] == [64, 256]
+    # the same weights as the full network: relu3_3 is its layer 15
+    assert torch.allclose(taps[1], full.features[:16]((x - full.mean) / full.std))
+    assert loss(x, x).item() == 0.0 and loss(x, torch.rand_like(x)).item() > 0
+    assert not any(p.requires_grad for p in loss.parameters())
+    with pytest.raises(ConfigError, match="valid"):
+        PerceptualLoss(str(path), ["relu9_9"])
+    with pytest.raises(MissingResourceError, match="vgg16-missing.pth"):
+        PerceptualLoss("http://127.0.0.1:9/vgg16-missing.pth")  # nothing listens there: the offline message
+
+
+def test_attack_with_the_perceptual_term_trains_and_keeps_vgg_out_of_its_checkpoint(tmp_path):
+    path, _ = _vgg16_file(tmp_path)
+    over = [
+        "+benchmark=privacy", "benchmark.size=32", "benchmark.num_attack=8", "benchmark.num_audit=2",
+        "benchmark.steps=3", "benchmark.base_channels=8", "benchmark.depth=2", "benchmark.budgets={hkt: 0.05}",
+        "features=demo_teacher", "features.descriptor={name: patch, size: 3}", "benchmark.perceptual_weight=0.1",
+        f"benchmark.perceptual_weights={path}", "benchmark.perceptual_layers=[relu1_2,relu2_2]",
+    ]  # fmt: skip
+    res = evaluate(compose_eval(over, str(tmp_path / "out")))
+    assert "psnr_in@hkt" in next(iter(res.values()))
+    ckpt = next((tmp_path / "out").rglob("hkt.ckpt"))
+    state = torch.load(ckpt, weights_only=True)["state_dict"]
+    assert state and all(k.startswith("net.") for k in state)
+    assert torch.load(ckpt, weights_only=True)["hyper_parameters"]["perceptual_weight"] == 0.1

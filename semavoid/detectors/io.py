@@ -17,7 +17,9 @@ from torch import nn
 from ..errors import DataError, MissingResourceError
 from .base import Detector
 
-__all__ = ["load_detector_weights", "read_state_dict", "extract_state_dict", "weights_module", "hub_cache_dir"]
+__all__ = [
+    "load_detector_weights", "read_state_dict", "read_weights", "extract_state_dict", "weights_module", "hub_cache_dir"
+]  # fmt: skip
 
 PACKAGE_PREFIX = "package:"
 
@@ -110,6 +112,14 @@ def _from_sources(sources: list[str], name: str) -> tuple[dict[str, torch.Tensor
         f"Download {urls[-1]} on a machine with internet and put it at {cached} "
         f"(or pass the file's path as the weights)."
     )
+
+
+def read_weights(source: str, name: str) -> dict[str, torch.Tensor]:
+    """A state dict from a local file or an ``http(s)`` URL (through the torch hub cache; offline, the error says
+    where to put the file). ``name`` names the weights in that error."""
+    if urlparse(str(source)).scheme in ("http", "https"):
+        return _from_sources([str(source)], name)[0]
+    return extract_state_dict(read_state_dict(source), prefixes=())
 
 
 def load_detector_weights(detector: Detector, weights: str) -> str:

@@ -18,7 +18,10 @@ from ..errors import ConfigError, DataError
 from ..privacy.data import check_disjoint, folder_split, synthetic_split
 from ..privacy.inversion import AttackSample, InversionModule, SparseFeatureDataset
 from ..privacy.metrics import feature_leakage, masked_fidelity
-from ..privacy.probes import check_probes, person_detection_probe
+from ..privacy.perceptual import VGG16_URL, PerceptualLoss
+from ..privacy.probes import YoloPersons, check_probes, person_detection_probe
+from ..privacy.prw import PRW, read_prw
+from ..privacy.reid_probe import ReidConfig, ReidProbe, prw_split
 from ..privacy.sparse import budget
 from .cache import FeatureCache
 from .registry import BenchmarkResult, register_benchmark
@@ -27,6 +30,9 @@ log = logging.getLogger("semavoid.eval")
 
 __all__ = ["PrivacyConfig", "run_privacy"]
 
+# settings that change what is audited, not the attack: they stay out of the attack checkpoint's key
+AUDIT_ONLY = ("grid_images", "probes", "yolo_weights", "yolo_confidence", "cpu_nms_fallback", "reuse_attack",
+              "num_audit", "audit_images", "audit_masks", "mask_values", "prw_root", "reid")  # fmt: skip
 PER_IMAGE = ("psnr_in", "psnr_out", "ssim_in", "ssim_out", "mae_in", "mae_out", "error_ratio")
 
 
@@ -53,8 +59,15 @@ class PrivacyConfig:
     grid_images: int = 4
     probes: list[str] = field(default_factory=list)
     yolo_weights: str = ""
+    yolo_confidence: float = 0.25
+    cpu_nms_fallback: bool = False
+    prw_root: str = ""
+    reid: ReidConfig = field(default_factory=ReidConfig)
     max_keypoints: int = 200000
     accelerator: str = "cpu"
+    perceptual_weight: float = 0.0
+    perceptual_weights: str = VGG16_URL
+    perceptual_layers: list[str] = field(default_factory=lambda: ["relu1_2", "relu2_2", "relu3_3"])
 
 
 def _check(conf: PrivacyConfig) -> None:
@@ -63,13 +76,15 @@ def _check(conf: PrivacyConfig) -> None:
         problems.append("num_attack, num_audit, batch_size and steps must be >= 1")
     if not conf.budgets or any(not 0 < f <= 1 for f in conf.budgets.values()):
         problems.append(f"budgets must map names to fractions of the pixels in (0, 1], got {dict(conf.budgets)}")
+    if conf.perceptual_weight < 0:
+        problems.append(f"perceptual_weight must be >= 0, got {conf.perceptual_weight}")
     if conf.size % 2**conf.depth or conf.depth < 1:
         problems.append(f"size must be a multiple of 2**depth = {2**conf.depth} (depth >= 1), got {conf.size}")
     if problems:
         raise ConfigError("benchmark: " + "; ".join(problems))
 
 
-def _records(conf: PrivacyConfig) -> tuple[list[dict], list[dict]]:
+def _records(conf: PrivacyConfig, prw: PRW | None) -> tuple[list[dict], list[dict]]:
     if conf.source == "synthetic":
         attack = synthetic_split("train", conf.num_attack, conf.seed, conf.size, conf.classes)
         return attack, synthetic_split("test", conf.num_audit, conf.seed, conf.size, conf.classes)
@@ -80,7 +95,14 @@ def _records(conf: PrivacyConfig) -> tuple[list[dict], list[dict]]:
         audit = folder_split(conf.audit_images, conf.size, conf.audit_masks, conf.mask_values, conf.classes)
         check_disjoint(attack, audit)
         return attack, audit
-    raise ConfigError(f"benchmark.source must be synthetic or folder, got {conf.source!r}")
+    if conf.source == "prw" and prw is not None:
+        if not conf.attack_images:
+            raise ConfigError("source=prw needs benchmark.attack_images (photos the attacker trains on, not PRW's)")
+        attack = folder_split(conf.attack_images, conf.size)
+        audit = prw_split(prw, conf.num_audit, conf.size, conf.reid.min_visible)
+        check_disjoint(attack, audit)
+        return attack, audit
+    raise ConfigError(f"benchmark.source must be synthetic, folder or prw, got {conf.source!r}")
 
 
 def _samples(cache: FeatureCache, records: list[dict], fraction: float) -> list[AttackSample]:
@@ -92,7 +114,9 @@ def _samples(cache: FeatureCache, records: list[dict], fraction: float) -> list[
     return out
 
 
-def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path, key: str) -> InversionModule:
+def _attack(
+    train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path, key: str, perceptual: PerceptualLoss | None
+) -> InversionModule:
     """Train the attack, or reuse the checkpoint made with exactly the same settings, features and data."""
     channels = train[0]["features"].shape[0]
     key_file = ckpt.with_suffix(".json")
@@ -100,7 +124,8 @@ def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path, key: s
         log.info("privacy: reusing the attack %s", ckpt)
         return InversionModule.load_from_checkpoint(ckpt, weights_only=True).eval()
     torch.manual_seed(conf.seed)  # the same attack for the same settings: reproducible audits
-    module = InversionModule(channels, conf.base_channels, conf.depth, conf.lr)
+    module = InversionModule(channels, conf.base_channels, conf.depth, conf.lr, 0.0, conf.perceptual_weight)
+    module.set_perceptual(perceptual)
     trainer = L.Trainer(
         max_steps=conf.steps, accelerator=conf.accelerator, logger=False, enable_checkpointing=False,
         enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0, default_root_dir=str(ckpt.parent),
@@ -111,6 +136,7 @@ def _attack(train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path, key: s
     )  # fmt: skip
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", ".*does not have many workers.*")
+        warnings.filterwarnings("ignore", ".*no `val_dataloader`.*")  # the attack trains on every image it has
         trainer.fit(module, loader)
     ckpt.parent.mkdir(parents=True, exist_ok=True)
     trainer.save_checkpoint(ckpt, weights_only=True)  # the attack is reused, never resumed
@@ -129,11 +155,27 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
     """Per budget: ``psnr_in/out``, ``ssim_in/out``, ``mae_in/out``, ``error_ratio``, ``keypoints_in_mask``,
     ``ink_in_mask`` (means over audited images), a reconstruction grid and ``privacy_report.md``."""
     _check(conf)
-    check_probes(conf.probes, conf.yolo_weights)
+    check_probes(conf.probes, conf.yolo_weights, conf.source)
     need = max(budget(conf.size, conf.size, f) for f in conf.budgets.values())
     if cache.extractor.max_keypoints < need:
         raise ConfigError(f"the largest budget needs {need} keypoints: set benchmark.max_keypoints={need}")
-    attack_recs, audit_recs = _records(conf)
+    prw = None
+    if conf.source == "prw":
+        if not conf.prw_root:
+            raise ConfigError("source=prw needs benchmark.prw_root=<the PRW folder>")
+        prw = read_prw(conf.prw_root, conf.reid.max_gallery_frames)
+    need_yolo = "yolo" in conf.probes or ("reid" in conf.probes and "yolo" in conf.reid.boxes)
+    if need_yolo and not conf.yolo_weights:
+        raise ConfigError("YOLO boxes need benchmark.yolo_weights=<ultralytics detection weights, e.g. yolov8x.pt>")
+    yolo = YoloPersons(conf.yolo_weights, conf.yolo_confidence, conf.cpu_nms_fallback) if need_yolo else None
+    if yolo is not None and yolo.untrained:
+        log.warning("privacy: the YOLO person detector %s is UNTRAINED (an architecture file): its boxes mean nothing",
+                    conf.yolo_weights)  # fmt: skip
+    reid = ReidProbe(conf.reid, prw, yolo) if "reid" in conf.probes else None  # built before training: fail early
+    perceptual = None
+    if conf.perceptual_weight > 0:
+        perceptual = PerceptualLoss(conf.perceptual_weights, conf.perceptual_layers)
+    attack_recs, audit_recs = _records(conf, prw)
     if not any(r["mask"].any() for r in audit_recs):
         raise DataError("no audited image has pixels of the class: nothing to audit")
     metrics: dict[str, float] = {}
@@ -145,12 +187,10 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
         train = SparseFeatureDataset(train_s, scale, conf.with_score)
         log.info("privacy %s: training the attack on %d images (%d keypoints each)", bname, len(train_s),
                  len(train_s[0].features))  # fmt: skip
-        key = json.dumps(
-            {"conf": {k: v for k, v in asdict(conf).items() if k not in ("grid_images", "probes", "yolo_weights",
-             "reuse_attack", "num_audit", "audit_images", "audit_masks", "mask_values")}, "fraction": fraction,
-             "scale": scale, "features": cache.identity}, sort_keys=True, default=str,
-        )  # fmt: skip
-        model = _attack(train, conf, out_dir / "attack" / f"{bname}.ckpt", key)
+        attack_conf = {k: v for k, v in asdict(conf).items() if k not in AUDIT_ONLY}
+        key = json.dumps({"conf": attack_conf, "fraction": fraction, "scale": scale, "features": cache.identity},
+                         sort_keys=True, default=str)  # fmt: skip
+        model = _attack(train, conf, out_dir / "attack" / f"{bname}.ckpt", key, perceptual)
         audit = SparseFeatureDataset(audit_s, scale, conf.with_score)
         recons = []
         with torch.no_grad():
@@ -165,11 +205,14 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
             vals = np.array([r[key] for r in rows if r["budget"] == bname], float)
             metrics[f"{key}@{bname}"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
         figures[f"inversion@{bname}"] = recons[: conf.grid_images]
-        if "yolo" in conf.probes:
-            masks = [s.mask for s in audit_s]
-            for what, imgs in (("original", [s.image for s in audit_s]), ("inversion", recons)):
-                for k, v in person_detection_probe(imgs, masks, conf.yolo_weights).items():
+        originals = [s.image for s in audit_s]
+        for what, imgs in (("original", originals), ("inversion", recons)):
+            if yolo is not None and "yolo" in conf.probes:
+                for k, v in person_detection_probe(imgs, [s.mask for s in audit_s], yolo).items():
                     metrics[f"yolo_{k}_{what}@{bname}"] = v
+            for boxes in conf.reid.boxes if reid is not None else ():
+                for k, v in reid.evaluate(imgs, audit_recs, boxes).items():
+                    metrics[f"reid_{boxes}_{k}_{what}@{bname}"] = v
     metrics["images_audited"] = float(len(audit_recs))
     _report(out_dir, conf, metrics)
     info = {"attack_images": len(attack_recs), "audit_images": len(audit_recs), "budgets": dict(conf.budgets)}
@@ -188,5 +231,20 @@ def _report(out_dir: Path, conf: PrivacyConfig, m: dict[str, float]) -> None:
             f"{g('mae_in'):.4f} / {g('mae_out'):.4f} | {g('error_ratio'):.3f} | {g('keypoints_in_mask'):.2%} | "
             f"{g('ink_in_mask'):.2%} |"
         )
+    reid = [(b, box) for b in conf.budgets for box in ("gt", "yolo") if f"reid_{box}_rank1_original@{b}" in m]
+    if reid:
+        lines += [
+            "",
+            "Re-identification (PRW queries vs the original gallery): Rank-1 / 5 / 10 / mAP (%)",
+            "",
+            "| budget | boxes | original | inversion | queries not found (inversion) |",
+            "|---|---|---|---|---:|",
+        ]
+        for b, box in reid:
+            r = lambda what, b=b, box=box: " / ".join(  # noqa: E731
+                f"{m[f'reid_{box}_{k}_{what}@{b}']:.2f}" for k in ("rank1", "rank5", "rank10", "mAP")
+            )
+            lines.append(f"| {b} | {box} | {r('original')} | {r('inversion')} | "
+                         f"{int(m[f'reid_{box}_queries_not_found_inversion@{b}'])} |")  # fmt: skip
     lines += ["", "Reconstructions: `grid_inversion@<budget>.png` (original | inversion).", ""]
     (out_dir / "privacy_report.md").write_text("\n".join(lines))

@@ -23,7 +23,8 @@ class DetectorFeatures(FeatureMethod):
     described by a :mod:`~semavoid.features.descriptors` descriptor.
 
     Args:
-        detector: a built :class:`~semavoid.detectors.Detector`, or a detector config, e.g.
+        detector: a built :class:`~semavoid.detectors.Detector`, anything :func:`~semavoid.load_detector` takes
+            (``"demo-student"``, ``"student.pt"``, ``"L-upright"``), or a detector config, e.g.
             ``{name: dedode_l, weights: L-upright}`` or ``{name: tiny_cnn, weights: outputs/demo/.../student.pt}``
             (a Lightning checkpoint works too).
         descriptor: ``{name: dedode, weights: B-upright}``, ``{name: sift, size: 12}`` or ``{name: none}``.
@@ -35,7 +36,7 @@ class DetectorFeatures(FeatureMethod):
 
     def __init__(
         self,
-        detector: Mapping[str, Any] | Detector,
+        detector: Mapping[str, Any] | Detector | str,
         descriptor: Mapping[str, Any] | None = None,
         max_keypoints: int = 2048,
         nms: int = 3,
@@ -44,6 +45,10 @@ class DetectorFeatures(FeatureMethod):
     ):
         super().__init__(max_keypoints)
         self.device = torch.device(device)
+        if isinstance(detector, str):
+            from ..detectors.loading import load_detector
+
+            detector = load_detector(detector)
         if isinstance(detector, Detector):  # already built (e.g. by semavoid.load_detector)
             self.detector_spec = {"class": type(detector).__qualname__}
             self.detector = detector.eval().to(self.device)

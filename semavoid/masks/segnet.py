@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..errors import ConfigError, DataError, MissingResourceError
+from ..errors import ConfigError, DataError
 from .base import MaskSource
 
 __all__ = ["SegNetMaskSource", "LiteSegNet"]
@@ -75,6 +75,9 @@ class SegNetMaskSource(MaskSource):
         confidence: ultralytics detection confidence threshold.
         device: where the network runs.
         dilate: mask margin in pixels.
+        cpu_nms_fallback: ultralytics back-end, when torchvision's compiled ops do not load (a CUDA torchvision
+            wheel next to a CPU torch): run ultralytics' pure-torch NMS instead of failing
+            (see :func:`semavoid.masks.yolo.ensure_torchvision`).
     """
 
     def __init__(
@@ -87,18 +90,15 @@ class SegNetMaskSource(MaskSource):
         confidence: float = 0.25,
         device: str = "cpu",
         dilate: int = 0,
+        cpu_nms_fallback: bool = False,
     ):
         self.backend, self.device, self.confidence = backend, torch.device(device), float(confidence)
         if backend == "ultralytics":
-            try:
-                from ultralytics import YOLO
-            except ImportError:
-                raise MissingResourceError('the ultralytics back-end needs: pip install "semavoid[seg]"') from None
-            name = str(model or "yolov8n-seg.pt")
-            self.untrained = name.endswith((".yaml", ".yml"))  # built from its architecture file: random weights
-            self.net = YOLO(name)
-            self._ids = {str(v): int(k) for k, v in self.net.names.items()}  # the model's own class ids
-            self._labels = tuple(self._ids)
+            from .yolo import YoloSegmenter
+
+            self.net = YoloSegmenter(str(model or "yolov8n-seg.pt"), confidence, device, cpu_nms_fallback)
+            self.untrained = self.net.untrained
+            self._labels = tuple(self.net.ids)
         elif backend == "torch":
             self._labels = tuple(labels)
             self.net = model if isinstance(model, nn.Module) else LiteSegNet(len(self._labels))
@@ -127,14 +127,7 @@ class SegNetMaskSource(MaskSource):
             raise DataError(f"SegNetMaskSource needs the image in the record ({record.get('name')!r} has none)")
         h, w = image.shape[:2]
         if self.backend == "ultralytics":
-            ids = [self._ids[a] for a in self.avoid]
-            res = self.net.predict(
-                image[..., ::-1], conf=self.confidence, classes=ids, retina_masks=True, verbose=False
-            )
-            masks = res[0].masks
-            if masks is None:
-                return np.zeros((h, w), bool)
-            return masks.data.cpu().numpy().astype(bool).any(0)[:h, :w]
+            return self.net(image, self.avoid)
         ids = [self._labels.index(a) for a in self.avoid]
         with torch.no_grad():
             x = torch.from_numpy(np.ascontiguousarray(image)).to(self.device).permute(2, 0, 1)[None].float() / 255

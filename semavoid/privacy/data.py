@@ -16,21 +16,37 @@ from ..eval.images import file_source, load_rgb
 from ..masks.folder import FolderMaskSource
 from ..masks.synthetic import SyntheticMaskSource
 
-__all__ = ["synthetic_split", "folder_split", "square", "check_disjoint"]
+__all__ = ["synthetic_split", "folder_split", "square", "square_box", "check_disjoint"]
+
+
+def _square_geometry(h: int, w: int, size: int) -> tuple[float, int, int, int, int]:
+    s = size / min(h, w)
+    nh, nw = max(size, round(h * s)), max(size, round(w * s))
+    return s, nh, nw, (nh - size) // 2, (nw - size) // 2
 
 
 def square(image: np.ndarray, size: int, mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """Resize the shorter side to ``size`` and center-crop ``size x size`` (mask by nearest neighbour)."""
     h, w = image.shape[:2]
-    s = size / min(h, w)
-    nh, nw = max(size, round(h * s)), max(size, round(w * s))
+    s, nh, nw, y0, x0 = _square_geometry(h, w, size)
     image = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
-    y0, x0 = (nh - size) // 2, (nw - size) // 2
     image = image[y0 : y0 + size, x0 : x0 + size]
     if mask is not None:
         mask = cv2.resize(mask.astype(np.uint8), (nw, nh), interpolation=cv2.INTER_NEAREST_EXACT).astype(bool)
         mask = mask[y0 : y0 + size, x0 : x0 + size]
     return image, mask
+
+
+def square_box(box: Sequence[float], h: int, w: int, size: int) -> tuple[tuple[float, ...], float]:
+    """An ``x0,y0,x1,y1`` box of an ``(h,w)`` image in :func:`square`'s output, clipped; and the fraction of its
+    area that survives the crop (0 when it is cut away)."""
+    s, nh, nw, y0, x0 = _square_geometry(h, w, size)
+    sx, sy = nw / w, nh / h  # exact per-axis factors of the rounded resize
+    b = np.array([box[0] * sx - x0, box[1] * sy - y0, box[2] * sx - x0, box[3] * sy - y0])
+    area = max(0.0, b[2] - b[0]) * max(0.0, b[3] - b[1])
+    c = np.clip(b, 0, size)
+    kept = max(0.0, c[2] - c[0]) * max(0.0, c[3] - c[1])
+    return tuple(float(v) for v in c), (float(kept / area) if area > 0 else 0.0)
 
 
 def synthetic_split(split: str, n: int, seed: int, size: int, classes: Sequence[str]) -> list[dict[str, Any]]:

@@ -12,6 +12,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.utils.data import Dataset
 
+from ..errors import ConfigError
 from ..features.base import Features
 from .sparse import sparse_feature_image
 
@@ -61,31 +62,54 @@ class InversionUNet(nn.Module):
 
 
 class InversionModule(L.LightningModule):
-    """Trains :class:`InversionUNet` with an L1 loss at every scale (targets downsampled by area averaging).
+    """Trains :class:`InversionUNet` with an L1 loss at every scale (targets downsampled by area averaging), plus
+    ``perceptual_weight`` times a :class:`~semavoid.privacy.perceptual.PerceptualLoss` on the finest output.
 
-    Batches: ``{"features": (B,C,H,W), "image": (B,3,H,W) in [0,1]}``.
+    Batches: ``{"features": (B,C,H,W), "image": (B,3,H,W) in [0,1]}``. The perceptual network is given with
+    :meth:`set_perceptual` and is never part of the module's state (checkpoints hold the U-Net only).
     """
 
-    def __init__(self, in_channels: int, base: int = 32, depth: int = 3, lr: float = 1e-3, weight_decay: float = 0.0):
+    def __init__(
+        self,
+        in_channels: int,
+        base: int = 32,
+        depth: int = 3,
+        lr: float = 1e-3,
+        weight_decay: float = 0.0,
+        perceptual_weight: float = 0.0,
+    ):
         super().__init__()
         self.save_hyperparameters()
         self.net = InversionUNet(in_channels, base, depth)
+        object.__setattr__(self, "_perceptual", None)  # not a submodule: out of the optimizer and the checkpoint
+
+    def set_perceptual(self, loss: nn.Module | None) -> None:
+        """The frozen perceptual loss used when ``perceptual_weight > 0``."""
+        object.__setattr__(self, "_perceptual", loss)
 
     def forward(self, features: Tensor) -> Tensor:
         """The finest reconstruction ``(B,3,H,W)``."""
         return self.net(features)[-1]
 
-    def _loss(self, batch: dict) -> Tensor:
+    def _loss(self, batch: dict, stage: str) -> Tensor:
         outs, image = self.net(batch["features"]), batch["image"]
-        return sum(F.l1_loss(o, F.adaptive_avg_pool2d(image, o.shape[-2:])) for o in outs) / len(outs)
-
-    def training_step(self, batch: dict, batch_idx: int) -> Tensor:
-        loss = self._loss(batch)
-        self.log("attack/l1", loss.detach(), prog_bar=True, batch_size=batch["image"].shape[0])
+        loss = sum(F.l1_loss(o, F.adaptive_avg_pool2d(image, o.shape[-2:])) for o in outs) / len(outs)
+        n = image.shape[0]
+        self.log(f"attack/{stage}l1", loss.detach(), prog_bar=stage == "", batch_size=n)
+        w = float(self.hparams.perceptual_weight)
+        if w > 0:
+            if self._perceptual is None:
+                raise ConfigError("perceptual_weight > 0 needs set_perceptual(PerceptualLoss(...)) before training")
+            perceptual = self._perceptual.to(image.device)(outs[-1], image)
+            self.log(f"attack/{stage}perceptual", perceptual.detach(), batch_size=n)
+            loss = loss + w * perceptual
         return loss
 
+    def training_step(self, batch: dict, batch_idx: int) -> Tensor:
+        return self._loss(batch, "")
+
     def validation_step(self, batch: dict, batch_idx: int) -> None:
-        self.log("attack/val_l1", self._loss(batch), batch_size=batch["image"].shape[0])
+        self._loss(batch, "val_")
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
         return torch.optim.AdamW(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)

@@ -1,5 +1,5 @@
 """Optional probes on the reconstructions, run when the user has the models: a person detector (ultralytics YOLO,
-as the paper's Table 4). Person re-identification (the paper's Table 5, torchreid OSNet on PRW) is not here yet."""
+as the paper's Table 4) and person re-identification (the paper's Table 5, :mod:`~semavoid.privacy.reid_probe`)."""
 
 from __future__ import annotations
 
@@ -10,21 +10,18 @@ import numpy as np
 
 from ..errors import ConfigError, MissingResourceError
 
-__all__ = ["mask_boxes", "person_detection_probe", "check_probes"]
+__all__ = ["mask_boxes", "box_iou", "person_detection_probe", "check_probes", "YoloPersons"]
 
-PROBES = ("yolo",)
+PROBES = ("yolo", "reid")
 
 
-def check_probes(probes: Sequence[str], yolo_weights: str) -> None:
+def check_probes(probes: Sequence[str], yolo_weights: str, source: str = "synthetic") -> None:
     """Fail before any training when a requested probe cannot run."""
     for p in probes:
-        if p == "reid":
-            raise ConfigError(
-                "the person re-identification probe (torchreid OSNet on PRW, the paper's Table 5) is not implemented "
-                "yet; the available probes are: " + ", ".join(PROBES)
-            )
         if p not in PROBES:
             raise ConfigError(f"unknown probe {p!r}; available: {list(PROBES)}")
+    if "reid" in probes and source != "prw":
+        raise ConfigError("the reid probe needs identities: benchmark.source=prw with benchmark.prw_root=<PRW folder>")
     if "yolo" in probes:
         try:
             import ultralytics  # noqa: F401
@@ -41,7 +38,8 @@ def mask_boxes(mask: np.ndarray, min_area: int = 16) -> np.ndarray:
     return np.array(boxes, np.float64).reshape(-1, 4)
 
 
-def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """IoU ``(N,M)`` of x0,y0,x1,y1 boxes ``a (N,4)`` and ``b (M,4)``."""
     x0, y0 = np.maximum(a[:, None, 0], b[None, :, 0]), np.maximum(a[:, None, 1], b[None, :, 1])
     x1, y1 = np.minimum(a[:, None, 2], b[None, :, 2]), np.minimum(a[:, None, 3], b[None, :, 3])
     inter = np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)
@@ -49,27 +47,46 @@ def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / (area(a)[:, None] + area(b)[None, :] - inter + 1e-9)
 
 
+class YoloPersons:
+    """An ultralytics detection model as ``image (H,W,3) uint8 RGB -> (K,4) x0,y0,x1,y1`` person boxes.
+
+    Args:
+        weights: an ultralytics detection model file (e.g. ``yolov8x.pt``; see :func:`~semavoid.masks.yolo.load_yolo`).
+        confidence: detection threshold. cpu_nms_fallback: see :func:`~semavoid.masks.yolo.ensure_torchvision`.
+    """
+
+    def __init__(self, weights: str, confidence: float = 0.25, cpu_nms_fallback: bool = False):
+        from ..masks.yolo import load_yolo
+
+        self.model, ids, self.untrained = load_yolo(weights, "detect", cpu_nms_fallback)
+        self.confidence = float(confidence)
+        if "person" not in ids:
+            raise ConfigError(f"{weights} has no 'person' class (its classes: {list(ids)[:10]})")
+        self.person = [ids["person"]]
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        """Person boxes ``(K,4)`` of one RGB image."""
+        bgr = np.ascontiguousarray(image[..., ::-1])  # ultralytics reads numpy arrays as OpenCV BGR
+        res = self.model.predict(bgr, conf=self.confidence, classes=self.person, verbose=False)[0]
+        return res.boxes.xyxy.cpu().numpy() if res.boxes is not None else np.zeros((0, 4))
+
+
 def person_detection_probe(
-    images: Sequence[np.ndarray], masks: Sequence[np.ndarray], weights: str, confidence: float = 0.25
+    images: Sequence[np.ndarray], masks: Sequence[np.ndarray], detector: YoloPersons
 ) -> dict[str, float]:
     """Precision and recall (IoU >= 0.5, greedy) of YOLO ``person`` boxes against the masks' component boxes.
 
     Args:
         images: ``(H,W,3)`` uint8 RGB (originals or reconstructions). masks: bool ``(H,W)`` each.
-        weights: an ultralytics detection model file. confidence: detection threshold.
+        detector: the person detector.
     """
-    from ultralytics import YOLO
-
-    model = YOLO(weights)
-    person = [k for k, v in model.names.items() if v == "person"]
     tp = n_pred = n_gt = 0
     for image, mask in zip(images, masks):
         gt = mask_boxes(mask)
-        res = model.predict(image[..., ::-1], conf=confidence, classes=person, verbose=False)[0]
-        pred = res.boxes.xyxy.cpu().numpy() if res.boxes is not None else np.zeros((0, 4))
+        pred = detector(image)
         n_pred, n_gt = n_pred + len(pred), n_gt + len(gt)
         if len(pred) and len(gt):
-            iou, used = _iou(pred, gt), set()
+            iou, used = box_iou(pred, gt), set()
             for i in np.argsort(-iou.max(1)):
                 j = int(iou[i].argmax())
                 if iou[i, j] >= 0.5 and j not in used:

@@ -4,6 +4,8 @@
 # hidden better), and the fraction of keypoints and of descriptor "ink" inside the masks.
 # source: synthetic -> the demo's scenes (attack on the train split, audit on the test split)
 #         folder    -> attack_images (any photos), audit_images + audit_masks (label PNGs, mask_values)
+#         prw       -> attack_images (any photos), audited: the first num_audit PRW test frames holding queries
+#                      (prw_root; the class mask is the union of PRW's person boxes), for probes=[reid]
 name: privacy
 source: synthetic
 num_attack: 256
@@ -25,9 +27,32 @@ depth: 3
 with_score: false
 reuse_attack: true
 grid_images: 4
-# optional: [yolo] with yolo_weights=<ultralytics detection weights> (person precision/recall, the paper's Table 4)
+# optional: yolo with yolo_weights=<ultralytics detection weights> (person precision/recall, the paper's Table 4);
+# reid (source=prw): PRW's queries cropped from each reconstruction, by ground-truth box (gt) or by the YOLO box
+# that best covers it (yolo), ranked against the original gallery (Rank-1/5/10, mAP; the paper's Table 5)
 probes: []
 yolo_weights: ""
+yolo_confidence: 0.25
+# a torchvision whose compiled ops do not load (PyPI's CUDA wheel next to a CPU torch): ultralytics' pure-torch NMS
+cpu_nms_fallback: false
+prw_root: ""
+reid:
+  # torchreid (pip install torchreid; model: osnet_x1_0, weights: a re-id checkpoint from its model zoo) or
+  # torch (model: a {_target_: ...} module returning (B,D) from ImageNet-normalised crops; null: colour histograms)
+  backend: torchreid
+  model: osnet_x1_0
+  weights: ""
+  boxes: [gt]
+  cross_camera: true       # Market-1501/PRW protocol: the same identity seen by the query's camera is ignored
+  crop_size: [256, 128]
+  batch_size: 64
+  min_visible: 0.5         # queries that the square crop cuts below this fraction of their box are dropped
+  max_gallery_frames: 0    # 0: every test frame
+  device: cpu
 max_keypoints: 200000
 # where the attack trains (cpu, gpu, auto)
 accelerator: cpu
+# optional L1 + perceptual objective (InvSfM): VGG16 activations, torchvision's ImageNet weights (a path works offline)
+perceptual_weight: 0.0
+perceptual_weights: https://download.pytorch.org/models/vgg16-397923af.pth
+perceptual_layers: [relu1_2, relu2_2, relu3_3]
