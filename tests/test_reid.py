@@ -51,6 +51,8 @@ def test_prw_layout_is_read_and_bad_layouts_are_explained(prw, tmp_path):
     assert len(data.queries) == counts["queries"] and len(data.gallery) == counts["gallery"]
     assert {b.pid for b in data.gallery} == {1, 2, 3} and camera_of("c2s1_000001.jpg") == 2
     assert len(data.boxes["c1s1_000001.jpg"]) == 4  # the unidentified person is a box (and mask), not in the gallery
+    one = read_prw(root, max_frames=1, query_frames=1)
+    assert {q.frame for q in one.queries} == {"c1s1_000001.jpg"} and len(one.gallery) == 3
     with pytest.raises(MissingResourceError, match="PRW layout"):
         read_prw(tmp_path)
     (tmp_path / "query_info.txt").write_text("1 2 3\n")
@@ -71,6 +73,7 @@ def test_colour_histograms_reidentify_the_originals_and_not_a_grey_image(prw):
     probe = ReidProbe(ReidConfig(backend="torch", model=None), read_prw(root))
     recs = prw_split(probe.prw, 2, 96, 0.5)
     assert sum(len(r["queries"]) for r in recs) == 6 and all(r["mask"].any() for r in recs)
+    assert [r["boxes"].shape for r in recs] == [(4, 4), (4, 4)]  # PRW's own boxes, for the YOLO probe
     orig = probe.evaluate([r["image"] for r in recs], recs, "gt")
     assert orig["rank1"] == 100.0 and orig["queries"] == 6
     grey = probe.evaluate([np.full_like(r["image"], 128) for r in recs], recs, "gt")

@@ -31,7 +31,8 @@ log = logging.getLogger("semavoid.eval")
 __all__ = ["PrivacyConfig", "run_privacy"]
 
 # settings that change what is audited, not the attack: they stay out of the attack checkpoint's key
-AUDIT_ONLY = ("grid_images", "probes", "yolo_weights", "yolo_confidence", "cpu_nms_fallback", "reuse_attack",
+AUDIT_ONLY = ("grid_images", "probes", "yolo_weights", "yolo_confidence", "yolo_device", "cpu_nms_fallback",
+              "reuse_attack",
               "num_audit", "audit_images", "audit_masks", "mask_values", "prw_root", "reid")  # fmt: skip
 PER_IMAGE = ("psnr_in", "psnr_out", "ssim_in", "ssim_out", "mae_in", "mae_out", "error_ratio")
 
@@ -60,6 +61,7 @@ class PrivacyConfig:
     probes: list[str] = field(default_factory=list)
     yolo_weights: str = ""
     yolo_confidence: float = 0.25
+    yolo_device: str = "cpu"
     cpu_nms_fallback: bool = False
     prw_root: str = ""
     reid: ReidConfig = field(default_factory=ReidConfig)
@@ -78,6 +80,11 @@ def _check(conf: PrivacyConfig) -> None:
         problems.append(f"budgets must map names to fractions of the pixels in (0, 1], got {dict(conf.budgets)}")
     if conf.perceptual_weight < 0:
         problems.append(f"perceptual_weight must be >= 0, got {conf.perceptual_weight}")
+    if not 0 < conf.yolo_confidence < 1:
+        problems.append(f"yolo_confidence must be in (0, 1), got {conf.yolo_confidence}")
+    r = conf.reid
+    if r.batch_size < 1 or len(r.crop_size) != 2 or min(r.crop_size) < 8 or not 0 <= r.min_visible <= 1:
+        problems.append("reid: batch_size >= 1, crop_size [H, W] of at least 8 pixels, min_visible in [0, 1]")
     if conf.size % 2**conf.depth or conf.depth < 1:
         problems.append(f"size must be a multiple of 2**depth = {2**conf.depth} (depth >= 1), got {conf.size}")
     if problems:
@@ -163,11 +170,16 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
     if conf.source == "prw":
         if not conf.prw_root:
             raise ConfigError("source=prw needs benchmark.prw_root=<the PRW folder>")
-        prw = read_prw(conf.prw_root, conf.reid.max_gallery_frames)
+        prw = read_prw(conf.prw_root, conf.reid.max_gallery_frames, query_frames=conf.num_audit)
+    attack_recs, audit_recs = _records(conf, prw)
+    if not any(r["mask"].any() for r in audit_recs):
+        raise DataError("no audited image has pixels of the class: nothing to audit")
     need_yolo = "yolo" in conf.probes or ("reid" in conf.probes and "yolo" in conf.reid.boxes)
     if need_yolo and not conf.yolo_weights:
         raise ConfigError("YOLO boxes need benchmark.yolo_weights=<ultralytics detection weights, e.g. yolov8x.pt>")
-    yolo = YoloPersons(conf.yolo_weights, conf.yolo_confidence, conf.cpu_nms_fallback) if need_yolo else None
+    yolo = None
+    if need_yolo:
+        yolo = YoloPersons(conf.yolo_weights, conf.yolo_confidence, conf.cpu_nms_fallback, conf.yolo_device)
     if yolo is not None and yolo.untrained:
         log.warning("privacy: the YOLO person detector %s is UNTRAINED (an architecture file): its boxes mean nothing",
                     conf.yolo_weights)  # fmt: skip
@@ -175,12 +187,10 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
     perceptual = None
     if conf.perceptual_weight > 0:
         perceptual = PerceptualLoss(conf.perceptual_weights, conf.perceptual_layers)
-    attack_recs, audit_recs = _records(conf, prw)
-    if not any(r["mask"].any() for r in audit_recs):
-        raise DataError("no audited image has pixels of the class: nothing to audit")
     metrics: dict[str, float] = {}
     rows: list[dict] = []
     figures: dict[str, list[np.ndarray]] = {"original": [r["image"] for r in audit_recs[: conf.grid_images]]}
+    originals: dict[str, float] = {}
     for bname, fraction in conf.budgets.items():
         train_s, audit_s = _samples(cache, attack_recs, fraction), _samples(cache, audit_recs, fraction)
         scale = SparseFeatureDataset.scale_for(train_s)
@@ -188,6 +198,8 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
         log.info("privacy %s: training the attack on %d images (%d keypoints each)", bname, len(train_s),
                  len(train_s[0].features))  # fmt: skip
         attack_conf = {k: v for k, v in asdict(conf).items() if k not in AUDIT_ONLY}
+        if conf.perceptual_weight == 0:  # its file and layers change nothing then
+            attack_conf = {k: v for k, v in attack_conf.items() if not k.startswith("perceptual_")}
         key = json.dumps({"conf": attack_conf, "fraction": fraction, "scale": scale, "features": cache.identity},
                          sort_keys=True, default=str)  # fmt: skip
         model = _attack(train, conf, out_dir / "attack" / f"{bname}.ckpt", key, perceptual)
@@ -205,18 +217,31 @@ def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> Benc
             vals = np.array([r[key] for r in rows if r["budget"] == bname], float)
             metrics[f"{key}@{bname}"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
         figures[f"inversion@{bname}"] = recons[: conf.grid_images]
-        originals = [s.image for s in audit_s]
-        for what, imgs in (("original", originals), ("inversion", recons)):
-            if yolo is not None and "yolo" in conf.probes:
-                for k, v in person_detection_probe(imgs, [s.mask for s in audit_s], yolo).items():
-                    metrics[f"yolo_{k}_{what}@{bname}"] = v
-            for boxes in conf.reid.boxes if reid is not None else ():
-                for k, v in reid.evaluate(imgs, audit_recs, boxes).items():
-                    metrics[f"reid_{boxes}_{k}_{what}@{bname}"] = v
+        if yolo is not None or reid is not None:
+            if not originals:  # the originals' probe results are the same for every budget
+                originals = _probes(conf, [s.image for s in audit_s], audit_recs, yolo, reid, "original")
+            metrics |= {f"{k}@{bname}": v for k, v in originals.items()}
+            inverted = _probes(conf, recons, audit_recs, yolo, reid, "inversion")
+            metrics |= {f"{k}@{bname}": v for k, v in inverted.items()}
     metrics["images_audited"] = float(len(audit_recs))
     _report(out_dir, conf, metrics)
     info = {"attack_images": len(attack_recs), "audit_images": len(audit_recs), "budgets": dict(conf.budgets)}
     return BenchmarkResult(metrics, rows, {}, info, figures)
+
+
+def _probes(
+    conf: PrivacyConfig, images: list, records: list[dict], yolo: YoloPersons | None, reid: ReidProbe | None, what: str
+) -> dict[str, float]:
+    """The optional probes on one version (``original`` or ``inversion``) of the audited images."""
+    out = {}
+    if yolo is not None and "yolo" in conf.probes:
+        gt = [r["boxes"] for r in records] if all("boxes" in r for r in records) else None  # PRW's own boxes
+        for k, v in person_detection_probe(images, [r["mask"] for r in records], yolo, gt).items():
+            out[f"yolo_{k}_{what}"] = v
+    for boxes in conf.reid.boxes if reid is not None else ():
+        for k, v in reid.evaluate(images, records, boxes).items():
+            out[f"reid_{boxes}_{k}_{what}"] = v
+    return out
 
 
 def _report(out_dir: Path, conf: PrivacyConfig, m: dict[str, float]) -> None:

@@ -33,8 +33,9 @@ def ensure_torchvision(cpu_nms_fallback: bool = False) -> str:
 
     ultralytics runs ``torchvision.ops.nms`` for NMS-based models (YOLOv8-seg). When torchvision's compiled ops did
     not load (see :mod:`semavoid._torchvision`), this either says how to fix the install (a
-    :class:`MissingResourceError`) or, with ``cpu_nms_fallback``, routes ``torchvision.ops.nms`` to ultralytics'
-    pure-torch ``TorchNMS.nms`` (which ultralytics documents as matching torchvision's exactly), with a warning.
+    :class:`MissingResourceError`) or, with ``cpu_nms_fallback``, routes ``torchvision.ops.nms`` (for the whole
+    process) to ultralytics' own pure-torch ``TorchNMS.nms`` (ultralytics >= 8.3.190), with a warning. It is meant
+    to agree with torchvision's; ultralytics has had reports of differences, so prefer the matching torchvision.
     """
     guard_import()
     try:
@@ -45,7 +46,10 @@ def ensure_torchvision(cpu_nms_fallback: bool = False) -> str:
         return "native"
     if not cpu_nms_fallback:
         raise MissingResourceError(TORCHVISION_FIX)
-    from ultralytics.utils.nms import TorchNMS
+    try:
+        from ultralytics.utils.nms import TorchNMS
+    except ImportError:
+        raise MissingResourceError("cpu_nms_fallback needs ultralytics >= 8.3.190 (its TorchNMS)") from None
 
     if torchvision.ops.nms is not TorchNMS.nms:
         log.warning("torchvision's compiled ops are unavailable: YOLO's NMS runs ultralytics' pure-torch TorchNMS")
@@ -74,8 +78,8 @@ def load_yolo(model: str, task: str, cpu_nms_fallback: bool = False) -> tuple[An
     except ImportError:
         raise MissingResourceError('the ultralytics back-end needs: pip install "semavoid[seg]"') from None
     untrained = model.endswith((".yaml", ".yml"))
-    if (os.sep in model or model.startswith(".")) and not untrained and not os.path.isfile(model):
-        raise MissingResourceError(f"ultralytics weights {model} not found")
+    if (os.sep in model or model.startswith(".")) and not os.path.isfile(model):
+        raise MissingResourceError(f"ultralytics {'architecture' if untrained else 'weights'} file {model} not found")
     ensure_torchvision(cpu_nms_fallback)
     try:
         net = YOLO(model, task=task)

@@ -53,13 +53,14 @@ class YoloPersons:
     Args:
         weights: an ultralytics detection model file (e.g. ``yolov8x.pt``; see :func:`~semavoid.masks.yolo.load_yolo`).
         confidence: detection threshold. cpu_nms_fallback: see :func:`~semavoid.masks.yolo.ensure_torchvision`.
+        device: where it runs.
     """
 
-    def __init__(self, weights: str, confidence: float = 0.25, cpu_nms_fallback: bool = False):
+    def __init__(self, weights: str, confidence: float = 0.25, cpu_nms_fallback: bool = False, device: str = "cpu"):
         from ..masks.yolo import load_yolo
 
         self.model, ids, self.untrained = load_yolo(weights, "detect", cpu_nms_fallback)
-        self.confidence = float(confidence)
+        self.confidence, self.device = float(confidence), device
         if "person" not in ids:
             raise ConfigError(f"{weights} has no 'person' class (its classes: {list(ids)[:10]})")
         self.person = [ids["person"]]
@@ -67,22 +68,26 @@ class YoloPersons:
     def __call__(self, image: np.ndarray) -> np.ndarray:
         """Person boxes ``(K,4)`` of one RGB image."""
         bgr = np.ascontiguousarray(image[..., ::-1])  # ultralytics reads numpy arrays as OpenCV BGR
-        res = self.model.predict(bgr, conf=self.confidence, classes=self.person, verbose=False)[0]
+        res = self.model.predict(bgr, conf=self.confidence, classes=self.person, verbose=False, device=self.device)[0]
         return res.boxes.xyxy.cpu().numpy() if res.boxes is not None else np.zeros((0, 4))
 
 
 def person_detection_probe(
-    images: Sequence[np.ndarray], masks: Sequence[np.ndarray], detector: YoloPersons
+    images: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    detector: YoloPersons,
+    gt_boxes: Sequence[np.ndarray] | None = None,
 ) -> dict[str, float]:
-    """Precision and recall (IoU >= 0.5, greedy) of YOLO ``person`` boxes against the masks' component boxes.
+    """Precision and recall (IoU >= 0.5, greedy) of YOLO ``person`` boxes against the ground-truth boxes.
 
     Args:
         images: ``(H,W,3)`` uint8 RGB (originals or reconstructions). masks: bool ``(H,W)`` each.
         detector: the person detector.
+        gt_boxes: ``(K,4)`` per image when the dataset has boxes (PRW); otherwise the masks' connected components.
     """
     tp = n_pred = n_gt = 0
-    for image, mask in zip(images, masks):
-        gt = mask_boxes(mask)
+    for i, (image, mask) in enumerate(zip(images, masks)):
+        gt = mask_boxes(mask) if gt_boxes is None else gt_boxes[i]
         pred = detector(image)
         n_pred, n_gt = n_pred + len(pred), n_gt + len(gt)
         if len(pred) and len(gt):

@@ -85,12 +85,14 @@ def _names(value: np.ndarray) -> list[str]:
     return [str(np.asarray(v).ravel()[0]) if not isinstance(v, str) else v for v in flat]
 
 
-def read_prw(root: str | Path, max_frames: int = 0) -> PRW:
+def read_prw(root: str | Path, max_frames: int = 0, query_frames: int = 0) -> PRW:
     """Read PRW's test split: queries from ``query_info.txt``, the gallery from the test frames' annotations.
 
     Args:
         root: the PRW folder.
-        max_frames: read only the first this many test frames (0: all), plus every frame a query is in.
+        max_frames: read only the first this many test frames for the gallery (0: all), plus the query frames kept.
+        query_frames: keep the queries of this many frames (0: all), spread evenly over the sorted frame names so
+            that every camera is represented.
     """
     root = Path(root)
     info = root / "query_info.txt"
@@ -106,6 +108,10 @@ def read_prw(root: str | Path, max_frames: int = 0) -> PRW:
         pid, x, y, w, h = (float(v) for v in parts[:5])
         frame = parts[5] if Path(parts[5]).suffix else parts[5] + ".jpg"
         queries.append(PersonBox(frame, (x, y, x + w, y + h), int(pid), camera_of(frame)))
+    if query_frames:
+        names = sorted({q.frame for q in queries})
+        keep = {names[int(i)] for i in np.unique(np.linspace(0, len(names) - 1, min(query_frames, len(names))).round())}
+        queries = [q for q in queries if q.frame in keep]
     frames = [f if Path(f).suffix else f + ".jpg" for f in _names(_loadmat(root / "frame_test.mat")["img_index_test"])]
     if max_frames:
         frames = frames[:max_frames]

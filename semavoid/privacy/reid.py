@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..errors import ConfigError, MissingResourceError
+from ..errors import ConfigError, DataError, MissingResourceError
 
 __all__ = ["ColorHistogram", "ReidEmbedder", "crop_box", "rank_accuracy"]
 
@@ -54,7 +54,7 @@ def crop_box(image: np.ndarray, box: Sequence[float], min_side: int = 4) -> np.n
     x1, y1 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
     if x1 - x0 < min_side or y1 - y0 < min_side:
         return None
-    return image[y0:y1, x0:x1]
+    return image[y0:y1, x0:x1].copy()  # a view would keep the whole frame alive
 
 
 class ReidEmbedder:
@@ -82,14 +82,14 @@ class ReidEmbedder:
         self.backend, self.crop_size, self.batch_size = backend, (int(crop_size[0]), int(crop_size[1])), batch_size
         self.device = torch.device(device)
         if backend == "torchreid":
-            self.net = self._torchreid(str(model), weights, device)
+            self.net = self._torchreid(str(model), weights, self.crop_size, device)
         elif backend == "torch":
             self.net = self._module(model, weights).eval().to(self.device)
         else:
             raise ConfigError(f"reid backend must be 'torchreid' or 'torch', got {backend!r}")
 
     @staticmethod
-    def _torchreid(name: str, weights: str, device: str) -> Any:
+    def _torchreid(name: str, weights: str, crop_size: tuple[int, int], device: str) -> Any:
         if not weights:
             raise ConfigError(
                 "the torchreid re-id probe needs weights=<a re-id checkpoint from torchreid's model zoo, e.g. "
@@ -109,7 +109,9 @@ class ReidEmbedder:
 
         if not os.path.isfile(weights):
             raise MissingResourceError(f"re-id weights {weights} not found")
-        return FeatureExtractor(model_name=name, model_path=weights, device=device, verbose=False)
+        return FeatureExtractor(
+            model_name=name, model_path=weights, image_size=tuple(crop_size), device=device, verbose=False
+        )
 
     @staticmethod
     def _module(model: Any, weights: str) -> nn.Module:
@@ -126,7 +128,10 @@ class ReidEmbedder:
         if weights:
             from ..detectors.io import extract_state_dict, read_state_dict
 
-            net.load_state_dict(extract_state_dict(read_state_dict(weights), prefixes=()))
+            try:
+                net.load_state_dict(extract_state_dict(read_state_dict(weights), prefixes=()))
+            except RuntimeError as exc:
+                raise DataError(f"re-id weights {weights} do not fit the model: {str(exc)[:300]}") from None
         return net
 
     @torch.no_grad()

@@ -39,8 +39,9 @@ class ReidConfig:
 
 
 def prw_split(prw: PRW, num_audit: int, size: int, min_visible: float) -> list[dict[str, Any]]:
-    """Records of the first ``num_audit`` frames holding queries, squared to ``size``: their person-box masks and
-    ``queries`` as ``(PersonBox, box in the squared image)``."""
+    """Records of ``num_audit`` frames holding queries, squared to ``size``: their person-box masks, ``boxes``
+    (every person's box in the squared image, ``(K,4)``) and ``queries`` as ``(PersonBox, box in the squared
+    image)``. ``read_prw(..., query_frames=num_audit)`` spreads those frames over the cameras."""
     frames = sorted({q.frame for q in prw.queries})[:num_audit]
     by_frame: dict[str, list[PersonBox]] = {}
     for q in prw.queries:
@@ -51,24 +52,32 @@ def prw_split(prw: PRW, num_audit: int, size: int, min_visible: float) -> list[d
         image = load_rgb(path)
         h, w = image.shape[:2]
         mask = np.zeros((h, w), bool)
+        boxes = []
         for b in prw.boxes[f]:  # PRW has boxes, not outlines: the class mask is their union
             x0, y0, x1, y1 = (int(round(v)) for v in b.box)
             mask[max(0, y0) : max(0, y1), max(0, x0) : max(0, x1)] = True
+            box, visible = square_box(_clip(b.box, h, w), h, w, size)
+            if visible >= min_visible:
+                boxes.append(box)
         queries = []
         for q in by_frame[f]:
-            box, visible = square_box(q.box, h, w, size)
+            box, visible = square_box(_clip(q.box, h, w), h, w, size)  # visible: of the part inside the frame
             if visible >= min_visible:
                 queries.append((q, box))
             else:
                 dropped += 1
         image, mask = square(image, size, mask)
         out.append({"name": f"prw/{f}", "source": file_source(path), "image": image, "path": path, "mask": mask,
-                    "queries": queries})  # fmt: skip
+                    "queries": queries, "boxes": np.array(boxes, np.float64).reshape(-1, 4)})  # fmt: skip
     if dropped:
         log.info("privacy reid: %d query box(es) mostly outside the %dx%d crop were dropped", dropped, size, size)
     if not any(r["queries"] for r in out):
         raise DataError(f"no PRW query survives the {size}x{size} crop (min_visible={min_visible})")
     return out
+
+
+def _clip(box: Sequence[float], h: int, w: int) -> tuple[float, float, float, float]:
+    return (max(0.0, box[0]), max(0.0, box[1]), min(float(w), box[2]), min(float(h), box[3]))
 
 
 class ReidProbe:

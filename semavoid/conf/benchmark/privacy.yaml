@@ -33,6 +33,7 @@ grid_images: 4
 probes: []
 yolo_weights: ""
 yolo_confidence: 0.25
+yolo_device: cpu
 # a torchvision whose compiled ops do not load (PyPI's CUDA wheel next to a CPU torch): ultralytics' pure-torch NMS
 cpu_nms_fallback: false
 prw_root: ""
@@ -47,7 +48,7 @@ reid:
   crop_size: [256, 128]
   batch_size: 64
   min_visible: 0.5         # queries that the square crop cuts below this fraction of their box are dropped
-  max_gallery_frames: 0    # 0: every test frame
+  max_gallery_frames: 0    # 0: every test frame (plus the num_audit query frames, spread over the cameras)
   device: cpu
 max_keypoints: 200000
 # where the attack trains (cpu, gpu, auto)
