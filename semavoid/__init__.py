@@ -41,6 +41,7 @@ from .features import FeatureMethod, Features, SemanticFilter, build_features, r
 from .keypoints import kept_fraction, on_mask_fraction, select_keypoints
 from .losses import mask_probability_mass, masked_distillation_kl, masked_kl_per_image
 from .masks import CocoMaskSource, FolderMaskSource, MaskSource, SegNetMaskSource, SyntheticMaskSource
+from .privacy.synthetic_prw import write_synthetic_prw
 from .viz import draw_keypoints, line_plot, overlay_grid
 
 __version__ = "0.1.0"
@@ -68,6 +69,7 @@ __all__ = [
     "register_features",
     "train",
     "write_homography_sequences",
+    "write_synthetic_prw",
     "ClassicalDetector",
     "ConfigError",
     "DataError",

@@ -132,3 +132,17 @@ def test_privacy_benchmark_with_the_reid_probe_on_prw(prw, tmp_path):
     with pytest.raises(ConfigError, match="source=prw"):
         evaluate(compose_eval(["+benchmark=privacy", "features=demo_teacher", "benchmark.probes=[reid]"],
                               str(tmp_path / "o2")))  # fmt: skip
+
+
+def test_synthetic_prw_is_a_readable_prw_whose_people_can_be_reidentified(tmp_path):
+    from semavoid.privacy.synthetic_prw import write_synthetic_prw
+
+    counts = write_synthetic_prw(tmp_path, identities=4, frames_per_camera=4, size=64, attack_images=3)
+    data = read_prw(tmp_path)
+    assert len(data.queries) == counts["queries"] > 0 and len(data.gallery) == counts["gallery"]
+    assert {camera_of(b.frame) for b in data.gallery} == {1, 2} and len(list((tmp_path / "attack").iterdir())) == 3
+    probe = ReidProbe(ReidConfig(backend="torch", model=None), data)
+    recs = prw_split(data, 8, 64, 0.5)
+    orig = probe.evaluate([r["image"] for r in recs], recs, "gt")
+    grey = probe.evaluate([np.full_like(r["image"], 128) for r in recs], recs, "gt")
+    assert orig["rank1"] > grey["rank1"] and orig["queries"] == counts["queries"]
