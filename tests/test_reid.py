@@ -145,4 +145,5 @@ def test_synthetic_prw_is_a_readable_prw_whose_people_can_be_reidentified(tmp_pa
     recs = prw_split(data, 8, 64, 0.5)
     orig = probe.evaluate([r["image"] for r in recs], recs, "gt")
     grey = probe.evaluate([np.full_like(r["image"], 128) for r in recs], recs, "gt")
-    assert orig["rank1"] > grey["rank1"] and orig["queries"] == counts["queries"]
+    assert orig["rank1"] > grey["rank1"] and orig["queries"] > 0
+    assert orig["queries"] + orig["queries_unrankable"] == counts["queries"]  # unrankable: never seen by camera 2
