@@ -4,9 +4,9 @@ PyPI's torchvision wheels are built against CUDA torch. Next to a CPU torch thei
 torchvision then still registers fake kernels for ``nms`` and ``qnms``, ops that only ``_C`` defines, and its import
 dies with "operator torchvision::nms does not exist". torchmetrics imports torchvision whenever it is installed, so
 ``import lightning`` dies with it. :func:`guard_import` (run when this module is imported, first thing in
-``import semavoid``) defines the two
-schemas, without kernels, and imports again: everything that does not need torchvision's compiled ops works, and an
-op that does raises torchvision's own "Couldn't load custom C++ ops".
+``import semavoid``) defines the two schemas, without kernels, and imports again: everything that does not need
+torchvision's compiled ops works, and an op that does raises torchvision's own "Couldn't load custom C++ ops".
+A process that imports lightning before semavoid (DDP's spawned workers) is not helped: install the matching build.
 """
 
 from __future__ import annotations
