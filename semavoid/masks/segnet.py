@@ -104,10 +104,10 @@ class SegNetMaskSource(MaskSource):
             self.net = model if isinstance(model, nn.Module) else LiteSegNet(len(self._labels))
             self.untrained = weights is None and not isinstance(model, nn.Module)
             if weights is not None:
-                from ..detectors.io import extract_state_dict, read_state_dict
+                from ..detectors.io import read_weights
 
                 try:
-                    self.net.load_state_dict(extract_state_dict(read_state_dict(weights), prefixes=()))
+                    self.net.load_state_dict(read_weights(weights, "segmentation network"))
                 except RuntimeError as exc:
                     raise DataError(
                         f"segmentation weights {weights} do not fit the network: {str(exc)[:300]}"

@@ -5,6 +5,7 @@ ranking as in the Market-1501/PRW protocol (CMC Rank-k and mAP over cosine dista
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -105,9 +106,7 @@ class ReidEmbedder:
                 from torchreid.reid.utils import FeatureExtractor  # the PyPI package's layout
             except ImportError:
                 raise MissingResourceError("the reid probe's torchreid back-end needs: pip install torchreid") from None
-        import os
-
-        if not os.path.isfile(weights):
+        if not Path(weights).is_file():
             raise MissingResourceError(f"re-id weights {weights} not found")
         return FeatureExtractor(
             model_name=name, model_path=weights, image_size=tuple(crop_size), device=device, verbose=False
@@ -126,10 +125,10 @@ class ReidEmbedder:
         else:
             raise ConfigError(f"reid model for the torch backend must be a module or a _target_ config, got {model!r}")
         if weights:
-            from ..detectors.io import extract_state_dict, read_state_dict
+            from ..detectors.io import read_weights
 
             try:
-                net.load_state_dict(extract_state_dict(read_state_dict(weights), prefixes=()))
+                net.load_state_dict(read_weights(weights, "re-id model"))
             except RuntimeError as exc:
                 raise DataError(f"re-id weights {weights} do not fit the model: {str(exc)[:300]}") from None
         return net
