@@ -37,6 +37,7 @@ _EXPORTS: dict[str, str] = {
     "build_detector": ".detectors",
     "ClassicalDetector": ".detectors",
     "DeDoDeL": ".detectors",
+    "DenseSIFTDetector": ".detectors",
     "Detector": ".detectors",
     "DISKDetector": ".detectors",
     "KeyNetResponse": ".detectors",
@@ -45,6 +46,7 @@ _EXPORTS: dict[str, str] = {
     "register_detector": ".detectors",
     "response_to_logits": ".detectors",
     "TinyCNN": ".detectors",
+    "TinySharedCNN": ".detectors",
     "train_detection_only": ".detectors",
     "XFeatDetector": ".detectors",
     # distill
@@ -59,6 +61,9 @@ _EXPORTS: dict[str, str] = {
     "evaluate_avoidance": ".eval",
     # eval.make_hpatches
     "write_homography_sequences": ".eval.make_hpatches",
+    # eval.matchers
+    "Matcher": ".eval.matchers",
+    "register_matcher": ".eval.matchers",
     # eval.paper_report
     "paper_table": ".eval.paper_report",
     "read_results": ".eval.paper_report",
@@ -130,10 +135,12 @@ if TYPE_CHECKING:
         ALIKEDDetector,
         ClassicalDetector,
         DeDoDeL,
+        DenseSIFTDetector,
         Detector,
         DISKDetector,
         KeyNetResponse,
         TinyCNN,
+        TinySharedCNN,
         XFeatDetector,
         build_detector,
         load_detector,
@@ -146,6 +153,7 @@ if TYPE_CHECKING:
     from .errors import ConfigError, DataError, MissingResourceError, SemavoidError
     from .eval import evaluate_avoidance
     from .eval.make_hpatches import write_homography_sequences
+    from .eval.matchers import Matcher, register_matcher
     from .eval.paper_report import paper_table, read_results
     from .eval.registry import BenchmarkResult, register_benchmark
     from .features import FeatureMethod, Features, SemanticFilter, build_features, register_features

@@ -6,12 +6,13 @@ Instantiated sections (``data``, detectors) are checked against their constructo
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 from hydra.utils import get_method, instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from .errors import ConfigError, SemavoidError
@@ -23,11 +24,13 @@ __all__ = [
     "MetricsConfig",
     "StudentConfig",
     "SummaryConfig",
+    "MatchingCheckConfig",
     "PathsConfig",
     "section",
     "check_target_kwargs",
     "instantiate_config",
     "validate_train_config",
+    "ablation_configs",
 ]
 
 
@@ -51,6 +54,9 @@ class LossConfig:
             teacher's on unmasked pixels (:func:`~semavoid.losses.descriptor_distillation`); 0 in the paper. Needs a
             detector with descriptors of its own (DISK, ALIKED, XFeat).
         descriptor: ``cosine`` (``1 - cos``) or ``l2`` (squared distance of the normalised descriptors).
+        descriptor_samples: cells per image on which the descriptor term is evaluated, drawn uniformly at random
+            among the unmasked ones at every step (an unbiased estimate of the mean over all of them; only the drawn
+            cells are normalised and get a gradient); ``null`` or 0: every unmasked cell.
     """
 
     mass_weight: float = 0.0
@@ -61,11 +67,13 @@ class LossConfig:
     max_skips_in_a_row: int = 100
     descriptor_weight: float = 0.0
     descriptor: str = "cosine"
+    descriptor_samples: int | None = 1024
 
 
 @dataclass
 class OptimConfig:
-    """``optim`` section: AdamW and the warm-up + plateau schedule (see :class:`~semavoid.distill.WarmupPlateau`)."""
+    """``optim`` section: AdamW and the warm-up + plateau schedule (see :class:`~semavoid.distill.WarmupPlateau`);
+    ``decay_steps`` > 0 adds a cosine decay that reaches 0 at that step (0 in the paper)."""
 
     lr: float = 5e-4
     weight_decay: float = 1e-4
@@ -76,6 +84,7 @@ class OptimConfig:
     plateau_patience: int = 30
     plateau_threshold: float = 1e-4
     min_lr: float = 0.0
+    decay_steps: int = 0
 
 
 @dataclass
@@ -98,10 +107,31 @@ class MetricsConfig:
 
 
 @dataclass
+class MatchingCheckConfig:
+    """``summary.matching``: teacher and student matched on an HPatches-layout set of scikit-image photos.
+
+    Each of ``photos`` (``skimage.data`` names), resized to ``size`` (width, height), becomes a sequence ``v_<name>``
+    of 5 random homographies (corners moved by up to ``strength`` of the size; ``seed``). Each detector gives its
+    ``max_keypoints`` top logits (``nms`` window) with its own descriptors, matched by mutual nearest neighbours;
+    ``teacher_mma@t``, ``student_mma@t``, ``teacher_mha@t``, ``student_mha@t`` are reported at ``thresholds`` px.
+    """
+
+    photos: list[str] = field(default_factory=lambda: ["astronaut", "coffee", "chelsea", "rocket", "camera"])
+    size: tuple[int, int] = (320, 240)
+    strength: float = 0.08
+    seed: int = 0
+    max_keypoints: int = 1024
+    nms: int = 3
+    thresholds: list[float] = field(default_factory=lambda: [3.0])
+
+
+@dataclass
 class SummaryConfig:
-    """``summary`` section: ``max_batches`` limits the held-out summary (null = the whole test split)."""
+    """``summary`` section: ``max_batches`` limits the held-out summary (null = the whole test split);
+    ``matching`` (null = off) adds the matching figures of :class:`MatchingCheckConfig`."""
 
     max_batches: int | None = None
+    matching: MatchingCheckConfig | None = None
 
 
 @dataclass
@@ -185,6 +215,7 @@ TOP_LEVEL = {
     "export_student",
     "augment",
     "save_teacher",
+    "ablations",
 }
 
 
@@ -204,6 +235,9 @@ def loss_problems(loss: LossConfig) -> list[str]:
         problems.append(f"loss.descriptor_weight must be >= 0, got {loss.descriptor_weight}")
     if loss.descriptor not in ("cosine", "l2"):
         problems.append(f"loss.descriptor must be cosine or l2, got {loss.descriptor!r}")
+    samples = loss.descriptor_samples
+    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 0):
+        problems.append(f"loss.descriptor_samples must be null or an integer >= 0, got {samples!r}")
     if loss.max_skips_in_a_row < 1:
         problems.append(f"loss.max_skips_in_a_row must be >= 1, got {loss.max_skips_in_a_row}")
     return problems
@@ -215,6 +249,11 @@ def _check_ranges(loss: LossConfig, optim: OptimConfig, metrics: MetricsConfig) 
         problems.append(f"optim.plateau_factor must be in (0, 1), got {optim.plateau_factor}")
     if optim.plateau_patience < 1 or optim.warmup_steps < 0 or optim.lr <= 0:
         problems.append("optim.plateau_patience must be >= 1, optim.warmup_steps >= 0 and optim.lr > 0")
+    if optim.decay_steps and optim.decay_steps <= optim.warmup_steps:
+        problems.append(
+            f"optim.decay_steps ({optim.decay_steps}) must be 0 (no decay) or more than optim.warmup_steps "
+            f"({optim.warmup_steps})"
+        )
     if metrics.nms > 1 and metrics.nms % 2 == 0:
         problems.append(f"metrics.nms must be odd (or 0 for none), got {metrics.nms}")
     if not metrics.ks or min(metrics.ks) < 1 or metrics.k < 1:
@@ -239,6 +278,11 @@ def validate_train_config(cfg: DictConfig) -> None:
         )
     }
     _check_ranges(sections["loss"], sections["optim"], sections["metrics"])
+    for name, ablation in ablation_configs(cfg).items():  # a bad ablation fails now, not after the main training
+        try:
+            validate_train_config(ablation)
+        except ConfigError as exc:
+            raise ConfigError(f"ablations.{name}: {exc}") from None
     student = section(cfg.student, StudentConfig, "student")
     if student.init not in ("teacher", "scratch"):
         raise ConfigError(f"student.init must be 'teacher' or 'scratch', got {student.init!r}")
@@ -254,3 +298,30 @@ def validate_train_config(cfg: DictConfig) -> None:
     from lightning import Trainer
 
     check_kwargs(Trainer, cfg.trainer, "trainer (lightning.Trainer)", exclude=("callbacks", "logger", "plugins"))
+
+
+_UNSET = object()
+
+
+def ablation_configs(cfg: DictConfig) -> dict[str, DictConfig]:
+    """The run of each entry of ``ablations`` (``{name: [key=value, ...]}``, values parsed as YAML): ``cfg`` with
+    those overrides of existing keys, writing into ``<paths.output_dir>/<name>``, without ablations of its own.
+
+    Raises:
+        ConfigError: ``ablations`` is not such a mapping, or an override names a key the config does not have.
+    """
+    spec = cfg.get("ablations") or {}
+    if not isinstance(spec, Mapping) or not all(OmegaConf.is_list(v) for v in spec.values()):
+        raise ConfigError(f"ablations must map a name to a list of key=value overrides, got {spec!r}")
+    out = {}
+    for name, overrides in spec.items():
+        run = copy.deepcopy(cfg)
+        with open_dict(run):
+            run.ablations, run.paths.output_dir = {}, f"{cfg.paths.output_dir}/{name}"
+        for override in overrides:
+            key, eq, _ = str(override).partition("=")
+            if not eq or OmegaConf.select(run, key, default=_UNSET) is _UNSET:
+                raise ConfigError(f"ablations.{name}: {override!r} is not a key=value override of an existing key")
+            OmegaConf.update(run, key, OmegaConf.select(OmegaConf.from_dotlist([str(override)]), key), merge=False)
+        out[str(name)] = run
+    return out

@@ -181,7 +181,14 @@ def cell_mask(mask: Tensor, grid: tuple[int, int], stride: int) -> Tensor:
 
 
 def descriptor_distillation(
-    student_desc: Tensor, teacher_desc: Tensor, mask: Tensor, kind: str = "cosine", *, stride: int = 1
+    student_desc: Tensor,
+    teacher_desc: Tensor,
+    mask: Tensor,
+    kind: str = "cosine",
+    *,
+    stride: int = 1,
+    samples: int | None = None,
+    generator: torch.Generator | None = None,
 ) -> Tensor:
     """Pull a student's dense descriptors towards a frozen teacher's, on the cells outside the mask.
 
@@ -190,6 +197,12 @@ def descriptor_distillation(
     gradient). The result is the mean over every unmasked cell of the batch; a zero still attached to the student's
     graph when no cell is unmasked. No host synchronisation.
 
+    With ``samples = N > 0`` the mean is estimated from ``N`` cells per image, drawn uniformly without replacement
+    among its unmasked cells (all of them where it has fewer). Each drawn cell of image ``b`` stands for
+    ``n_b / drawn_b`` cells (``n_b`` unmasked, ``drawn_b = min(N, n_b)``), so the estimate and its gradient are
+    unbiased for the dense mean, and exact when every image has at most ``N`` unmasked cells. Only the drawn cells
+    are gathered, normalised and reached by the gradient, so the term's arithmetic no longer grows with ``h x w``.
+
     Args:
         student_desc: ``(B,D,h,w)``, the only input that receives gradients.
         teacher_desc: ``(B,D,h,w)``, treated as a constant.
@@ -197,6 +210,8 @@ def descriptor_distillation(
             grid with :func:`cell_mask` (a cell counts as masked if any of its pixels is).
         kind: ``cosine`` or ``l2``.
         stride: image pixels per descriptor cell (1 for DISK, 8 for XFeat's 1/8 map).
+        samples: cells drawn per image; ``None`` or 0: every unmasked cell (the dense mean).
+        generator: random source of the draw (on the maps' device); ``None``: torch's default one.
 
     Returns:
         scalar float32.
@@ -208,8 +223,38 @@ def descriptor_distillation(
             f"student and teacher descriptors must be equal (B,D,h,w) maps, got {tuple(student_desc.shape)} and "
             f"{tuple(teacher_desc.shape)}"
         )
+    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 0):
+        raise ValueError(f"samples must be None or an int >= 0, got {samples!r}")
     keep = ~cell_mask(mask, student_desc.shape[-2:], stride)
-    s = F.normalize(student_desc.float(), dim=1)
-    t = F.normalize(teacher_desc.detach().float(), dim=1)
-    per_cell = 1 - (s * t).sum(dim=1) if kind == "cosine" else (s - t).square().sum(dim=1)
+    if samples:
+        return _sampled_descriptor_distillation(student_desc, teacher_desc.detach(), keep, kind, samples, generator)
+    per_cell = _descriptor_error(student_desc.float(), teacher_desc.detach().float(), kind)
     return torch.where(keep, per_cell, torch.zeros_like(per_cell)).sum() / keep.sum().clamp_min(1)
+
+
+def _descriptor_error(student: Tensor, teacher: Tensor, kind: str) -> Tensor:
+    """``1 - cos`` or the squared distance of the L2-normalised ``(B,D,...)`` descriptors, ``(B,...)``."""
+    s, t = F.normalize(student, dim=1), F.normalize(teacher, dim=1)
+    return 1 - (s * t).sum(dim=1) if kind == "cosine" else (s - t).square().sum(dim=1)
+
+
+def _sampled_descriptor_distillation(
+    student_desc: Tensor, teacher_desc: Tensor, keep: Tensor, kind: str, samples: int, generator: torch.Generator | None
+) -> Tensor:
+    """:func:`descriptor_distillation` on ``samples`` cells per image; ``keep`` ``(B,h,w)`` bool = unmasked."""
+    b, d = student_desc.shape[:2]
+    keep = keep.flatten(1)
+    # Uniform random keys, masked cells below every unmasked one: the top N are a uniform draw without replacement
+    # among the unmasked cells (and then masked ones, flagged by `drawn`, where fewer than N are unmasked). topk
+    # keeps it on the device: no host sync, unlike multinomial's checks on rows with too few non-zero weights.
+    keys = torch.rand(keep.shape, device=keep.device, generator=generator).masked_fill_(~keep, -1.0)
+    idx = keys.topk(min(samples, keep.shape[1]), dim=1, sorted=False).indices  # (B, N)
+    drawn = keep.gather(1, idx)
+    # gathered before normalising: only the drawn cells are normalised, and only they get a gradient
+    at = idx[:, None].expand(b, d, -1)
+    per_cell = _descriptor_error(
+        student_desc.flatten(2).gather(2, at).float(), teacher_desc.flatten(2).gather(2, at).float(), kind
+    )  # (B, N)
+    n = keep.sum(dim=1)
+    weight = n / drawn.sum(dim=1).clamp_min(1)  # each drawn cell stands for n_b / drawn_b cells of its image
+    return torch.where(drawn, per_cell * weight[:, None], torch.zeros_like(per_cell)).sum() / n.sum().clamp_min(1)

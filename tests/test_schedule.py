@@ -77,3 +77,40 @@ def test_invalid_arguments():
         WarmupPlateau(opt, factor=1.5)
     with pytest.raises(ValueError):
         WarmupPlateau(opt, patience=0)
+
+
+def test_cosine_decay_reaches_zero_at_decay_steps_and_composes_with_halving():
+    p = torch.nn.Parameter(torch.zeros(1))
+    opt = torch.optim.SGD([p], lr=1.0)
+    sched = WarmupPlateau(opt, warmup_steps=10, start_lr=0.0, patience=1, decay_steps=30)
+    lrs = []
+    for _ in range(35):
+        lrs.append(lr_of(opt))
+        opt.step()
+        sched.step()
+    assert lrs[10] == pytest.approx(1.0) and lrs[20] == pytest.approx(0.5)  # half-way down the half cosine
+    assert all(a >= b for a, b in zip(lrs[10:], lrs[11:])) and lrs[30:] == [0.0] * 5
+    sched.report(1.0)
+    sched.report(2.0)  # stale: the plateau halving multiplies the decayed lr
+    assert sched.scale == 0.5 and lr_of(opt) == 0.0
+    with pytest.raises(ValueError, match="decay_steps"):
+        WarmupPlateau(torch.optim.SGD([p], lr=1.0), warmup_steps=10, decay_steps=10)
+
+
+def test_decay_steps_is_validated_and_reaches_the_scheduler(tmp_path):
+    from semavoid.config import validate_train_config
+    from semavoid.errors import ConfigError
+
+    from .conftest import compose_config
+
+    cfg = compose_config(["+recipe=demo", "optim.decay_steps=20"], str(tmp_path))
+    with pytest.raises(ConfigError, match="decay_steps"):
+        validate_train_config(cfg)
+    cfg = compose_config(["+recipe=demo", "optim.decay_steps=600"], str(tmp_path))
+    validate_train_config(cfg)
+    from semavoid.detectors import build_detector
+    from semavoid.distill.module import DistillationModule
+
+    tiny = {"name": "tiny_cnn", "width": 4}
+    module = DistillationModule(build_detector(tiny), build_detector(tiny), optim=cfg.optim)
+    assert module.configure_optimizers()["lr_scheduler"]["scheduler"].decay_steps == 600

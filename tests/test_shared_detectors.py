@@ -134,7 +134,7 @@ def test_wrong_layout_and_unknown_names_say_what_is_valid(tmp_path, hub):
     torch.save({"extractor": hub["disk"]}, tmp_path / "disk.pth")
     with pytest.raises(DataError, match=r"missing key\(s\) \(e\.g\. \['norm|skip1.*unexpected \(e\.g\. \['unet\."):
         build_detector({"name": "xfeat", "weights": str(tmp_path / "disk.pth")})
-    with pytest.raises(ConfigError, match="registered detectors: aliked, classical, dedode_l, disk, keynet"):
+    with pytest.raises(ConfigError, match=r"registered detectors: aliked, classical, .*dedode_l, disk, keynet"):
         build_detector({"name": "alikd"})
     with pytest.raises(MissingResourceError, match="known: aliked-n16, aliked-n16rot, aliked-n32, aliked-t16"):
         build_detector({"name": "aliked", "weights": "aliked-n64"})
@@ -221,7 +221,7 @@ def test_descriptor_own_samples_the_detectors_descriptors_at_its_keypoints(name,
 
 
 def test_descriptor_own_needs_a_detector_with_descriptors():
-    with pytest.raises(ConfigError, match=r"TinyCNN has no descriptors of its own.*aliked, disk, xfeat"):
+    with pytest.raises(ConfigError, match=r"TinyCNN has no descriptors of its own.*aliked, .*disk, .*xfeat"):
         DetectorFeatures({"name": "tiny_cnn", "width": 4}, {"name": "own"}, max_keypoints=5)
 
 

@@ -1,6 +1,8 @@
-# semavoid-eval's root config: +benchmark=NAME (avoidance | hpatches | relpose) and features=NAME (conf/features).
+# semavoid-eval's root config: +benchmark=NAME (avoidance | hpatches | relpose), features=NAME (conf/features) and,
+# for the matching benchmarks (hpatches, relpose), matcher=mnn (the paper's mutual nearest neighbours) | lightglue.
 defaults:
   - features: sift
+  - matcher: mnn
   - semantic_filter: gt
   - _self_
 

@@ -4,12 +4,14 @@ from .aliked import ALIKEDDetector
 from .base import Detector
 from .classical import ClassicalDetector, response_to_logits
 from .dedode import DeDoDeL
+from .dense_sift import DenseSIFTDetector
 from .disk import DISKDetector
 from .heads import train_detection_only
 from .keynet import KeyNetResponse
 from .loading import load_detector
 from .registry import DETECTORS, build_detector, register_detector
 from .tiny import TinyCNN
+from .tiny_shared import TinySharedCNN
 from .weights import load_detector_weights
 from .xfeat import XFeatDetector
 
@@ -18,9 +20,11 @@ __all__ = [
     "ALIKEDDetector",
     "ClassicalDetector",
     "DeDoDeL",
+    "DenseSIFTDetector",
     "DISKDetector",
     "KeyNetResponse",
     "TinyCNN",
+    "TinySharedCNN",
     "XFeatDetector",
     "DETECTORS",
     "build_detector",

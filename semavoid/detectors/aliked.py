@@ -6,8 +6,9 @@ import contextlib
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from kornia.feature import ALIKED
-from kornia.feature.aliked.aliked import _ALIKED_CFGS, _CHECKPOINT_URLS
+from kornia.feature.aliked.aliked import _ALIKED_CFGS, _CHECKPOINT_URLS, InputPadder
 from torch import Tensor, nn
 
 from ..errors import ConfigError
@@ -32,10 +33,10 @@ class ALIKEDDetector(Detector):
     ``aliked-n32``, ``aliked-t16``); a weight name sets ``model_name`` when the config leaves it out. A local file in
     the layout of ``kornia.feature.ALIKED`` loads too, and :meth:`weights_target` is that module.
 
-    Descriptors: ``dense`` returns the L2-normalised feature map ``(B,D,H,W)`` (``D`` = 128, 64 for ``aliked-t16``);
-    :meth:`describe` runs kornia's SDDH head on it at the keypoints (deformable sampling positions predicted from
-    the 3x3 patch around each keypoint, then aggregation and L2 normalisation), as ``ALIKED.forward`` does. The
-    score head is the only detection module (:meth:`detection_parameters`).
+    Descriptors: ``dense`` returns the feature map ``(B,D,H,W)`` (``D`` = 128, 64 for ``aliked-t16``) before kornia's
+    L2 normalisation; :meth:`describe` normalises it and runs kornia's SDDH head on it at the keypoints (deformable
+    sampling positions predicted from the 3x3 patch around each keypoint, then aggregation and L2 normalisation), as
+    ``ALIKED.forward`` does. The score head is the only detection module (:meth:`detection_parameters`).
 
     Args:
         model_name: one of :data:`ALIKED_MODELS`.
@@ -65,8 +66,16 @@ class ALIKEDDetector(Detector):
         return self.net
 
     def dense_maps(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        feature_map, score_map = self.net.extract_dense_map(x)
-        return response_to_logits(score_map, self.sharpness, self.eps), feature_map
+        # The map before kornia's L2 normalisation (the input of its score head, cropped as kornia crops): a loss on
+        # a few of its cells then normalises only those, and its backward skips a pass over the whole map.
+        features: list[Tensor] = []
+        hook = self.net.score_head.register_forward_pre_hook(lambda _, args: features.append(args[0]))
+        try:
+            _, score_map = self.net.extract_dense_map(x)
+        finally:
+            hook.remove()
+        unnormalised = InputPadder(x.shape[-2], x.shape[-1], 32).unpad(features[0])
+        return response_to_logits(score_map, self.sharpness, self.eps), unnormalised
 
     def logits(self, x: Tensor) -> Tensor:
         return self.dense_maps(x)[0]
@@ -78,8 +87,13 @@ class ALIKEDDetector(Detector):
         # ALIKED's keypoints are (x, y) / (w - 1, h - 1) mapped to [-1, 1] (align_corners=True), as DKD gives them
         wh = torch.tensor([w - 1, h - 1], device=keypoints.device, dtype=torch.float32)
         normalised = keypoints.float() / wh * 2 - 1
-        descs, _ = self.net.desc_head(descriptors, list(normalised.to(descriptors.dtype)))
+        feature_map = F.normalize(descriptors, p=2, dim=1)  # as extract_dense_map normalises it
+        descs, _ = self.net.desc_head(feature_map, list(normalised.to(descriptors.dtype)))
         return torch.stack(descs).float()
 
     def detection_parameters(self) -> dict[str, slice | None]:
         return {f"net.score_head.{name}": None for name, _ in self.net.score_head.named_parameters()}
+
+    def unused_parameters(self, dense: bool = False) -> list[str]:
+        # the SDDH head samples at keypoints (describe); the dense maps come from the backbone alone
+        return [f"net.desc_head.{name}" for name, _ in self.net.desc_head.named_parameters()]

@@ -148,6 +148,15 @@ class Detector(nn.Module):
         """
         return {name: None for name, _ in self.named_parameters()}
 
+    def unused_parameters(self, dense: bool = False) -> list[str]:
+        """Parameters (names as in ``named_parameters()``) that :meth:`forward` (``dense=False``) or :meth:`dense`
+        (``dense=True``) never uses: a descriptor head that only :meth:`describe` runs at keypoints, a matcher.
+
+        No loss on those maps reaches them, so :class:`~semavoid.distill.DistillationModule` freezes them (they would
+        get no gradient anyway) and DDP does not wait for their gradients. The default is none.
+        """
+        return []
+
     def train(self, mode: bool = True) -> Detector:
         """``nn.Module.train``; modules :func:`~semavoid.detectors.train_detection_only` froze stay in eval mode."""
         super().train(mode)

@@ -92,3 +92,7 @@ class XFeatDetector(Detector):
     def detection_parameters(self) -> dict[str, slice | None]:
         heads = ("keypoint_head", "heatmap_head")
         return {f"net.{h}.{n}": None for h in heads for n, _ in getattr(self.net, h).named_parameters()}
+
+    def unused_parameters(self, dense: bool = False) -> list[str]:
+        # XFeat*'s refinement MLP: kornia runs it only when matching (match_xfeat_star)
+        return [f"net.fine_matcher.{n}" for n, _ in self.net.fine_matcher.named_parameters()]

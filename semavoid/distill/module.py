@@ -96,6 +96,9 @@ class DistillationModule(L.LightningModule):
             init_student_from_teacher(student, teacher)
         # the shared part keeps the values it has now (the teacher's, with student_init=teacher) bit for bit
         self._trainable = train_detection_only(student) if trainable == "detection_head" else None
+        # no loss reaches them (they would get no gradient, so AdamW skips them anyway); frozen, DDP waits for none
+        for name in student.unused_parameters(dense=self.loss_cfg.descriptor_weight > 0):
+            student.get_parameter(name).requires_grad_(False)
         self.desc_k, self.desc_nms = desc_k, desc_nms
         self.val_desc_cos = MaskedKLMean() if has_own_descriptors(teacher, student) else None  # a masked mean
         self.save_teacher = save_teacher
@@ -159,7 +162,7 @@ class DistillationModule(L.LightningModule):
         if c.descriptor_weight > 0:
             stride = descriptor_stride(self.student, images.shape[-2:], s_desc)
             loss = loss + c.descriptor_weight * descriptor_distillation(
-                s_desc, t_desc, train_mask, c.descriptor, stride=stride
+                s_desc, t_desc, train_mask, c.descriptor, stride=stride, samples=c.descriptor_samples
             )
         if c.mass_weight > 0:
             mass = mask_probability_mass(s, train_mask)
@@ -278,6 +281,7 @@ class DistillationModule(L.LightningModule):
             patience=o.plateau_patience,
             threshold=o.plateau_threshold,
             min_lr=o.min_lr,
+            decay_steps=o.decay_steps,
         )
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step", "frequency": 1}}
 

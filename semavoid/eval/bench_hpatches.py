@@ -18,7 +18,7 @@ from ..io.images import file_source, load_rgb
 from .cache import FeatureCache
 from .homography import PIXEL_CONVENTION, corner_error, estimate_homography, match_accuracy, reprojection_errors
 from .hpatches_sequences import HPATCHES_SEQUENCES, SEQUENCE_SETS
-from .matching import mutual_nn_match
+from .matchers import Matcher, MutualNNMatcher, image_size
 from .registry import BenchmarkResult, register_benchmark
 
 log = logging.getLogger("semavoid.eval")
@@ -107,24 +107,29 @@ def _image(root: Path, seq: str, idx: int) -> Path:
     raise MissingResourceError(f"HPatches image {root / seq}/{idx}.ppm is missing")
 
 
-@register_benchmark("hpatches", HPatchesConfig, x_label="threshold (px)", table_keys=("mma@", "mha@"))
-def run_hpatches(cache: FeatureCache, conf: HPatchesConfig, out_dir: Path) -> BenchmarkResult:
-    """MMA/MHA over pairs (1, k), k = 2..6, of every sequence; ``mma@t``, ``mha@t`` and per subset ``.../i|v``."""
+@register_benchmark("hpatches", HPatchesConfig, x_label="threshold (px)", table_keys=("mma@", "mha@"), matches=True)
+def run_hpatches(
+    cache: FeatureCache, conf: HPatchesConfig, out_dir: Path, matcher: Matcher | None = None
+) -> BenchmarkResult:
+    """MMA/MHA over pairs (1, k), k = 2..6, of every sequence; ``mma@t``, ``mha@t`` and per subset ``.../i|v``.
+
+    ``matcher``: what matches each pair (default: mutual nearest neighbours, the paper's).
+    """
     if not conf.thresholds or min(conf.thresholds) <= 0:
         raise ConfigError(f"benchmark.thresholds must be positive pixel values, got {conf.thresholds}")
     root = Path(conf.root)
     seqs = _sequences(conf)
-    metric = cache.extractor.metric
+    matcher = matcher or MutualNNMatcher(cache.extractor.metric)
     rows, acc_curves, corner = [], [], []
     for seq in seqs:
         p0 = _image(root, seq, 1)
         f0 = cache.get(f"{seq}/{p0.name}", lambda p=p0: load_rgb(p), {"source": file_source(p0)})
-        w, h = _size(cache, f"{seq}/{p0.name}", p0)
+        w, h = image_size(cache, f"{seq}/{p0.name}", p0)
         for k in range(2, 7):
             pk = _image(root, seq, k)
             fk = cache.get(f"{seq}/{pk.name}", lambda p=pk: load_rgb(p), {"source": file_source(pk)})
             H = read_homography(root / seq / f"H_1_{k}")
-            m = mutual_nn_match(f0.descriptors, fk.descriptors, metric)
+            m = matcher.match(f0, fk, (w, h), image_size(cache, f"{seq}/{pk.name}", pk))
             kp0, kpk = f0.keypoints[m[:, 0]], fk.keypoints[m[:, 1]]
             acc = match_accuracy(reprojection_errors(kp0, kpk, H), CURVE_THRESHOLDS + list(conf.thresholds))
             H_est = estimate_homography(
@@ -160,13 +165,5 @@ def run_hpatches(cache: FeatureCache, conf: HPatchesConfig, out_dir: Path) -> Be
     }
     selection = conf.sequences if isinstance(conf.sequences, str) or conf.sequences is None else "list"
     info = {"sequences": len(seqs), "sequence_set": selection or "all", "pixel_convention": PIXEL_CONVENTION}
+    info |= {"matcher": matcher.label, "matcher_settings": matcher.identity()}
     return BenchmarkResult(metrics, rows, curves, info)
-
-
-def _size(cache: FeatureCache, name: str, path: Path) -> tuple[int, int]:
-    """(W, H) of image 1 from the cache's attribute, reading the image only when the cache has none."""
-    size = cache.image_size(name)
-    if size is None:
-        img = load_rgb(path)
-        size = (img.shape[1], img.shape[0])
-    return size

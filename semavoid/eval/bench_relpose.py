@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..io.images import file_source, load_rgb
 from .cache import FeatureCache
-from .matching import mutual_nn_match
+from .matchers import Matcher, MutualNNMatcher, image_size
 from .pose import accuracy_at, estimate_relative_pose, rotation_error_deg, translation_error_deg
 from .registry import BenchmarkResult, register_benchmark
 from .relpose_data import PosePair, read_imc_pairs, read_pairs_file
@@ -124,7 +124,7 @@ def read_relpose_pairs(conf: RelPoseConfig) -> list[PosePair]:
     return pairs
 
 
-def _evaluate_pair(cache: FeatureCache, pair: PosePair, metric: str, conf: RelPoseConfig) -> tuple[dict, bool]:
+def _evaluate_pair(cache: FeatureCache, pair: PosePair, matcher: Matcher, conf: RelPoseConfig) -> tuple[dict, bool]:
     """Match the features of one pair, estimate its pose and compare with the ground truth.
 
     Returns:
@@ -133,7 +133,9 @@ def _evaluate_pair(cache: FeatureCache, pair: PosePair, metric: str, conf: RelPo
     """
     f0 = cache.get(pair.name0, partial(load_rgb, pair.path0), {"source": file_source(pair.path0)})
     f1 = cache.get(pair.name1, partial(load_rgb, pair.path1), {"source": file_source(pair.path1)})
-    matches = mutual_nn_match(f0.descriptors, f1.descriptors, metric)
+    matches = matcher.match(
+        f0, f1, image_size(cache, pair.name0, pair.path0), image_size(cache, pair.name1, pair.path1)
+    )
     est = estimate_relative_pose(
         f0.keypoints[matches[:, 0]],
         f1.keypoints[matches[:, 1]],
@@ -165,14 +167,14 @@ def _evaluate_pair(cache: FeatureCache, pair: PosePair, metric: str, conf: RelPo
 
 
 def _evaluate_pairs(
-    cache: FeatureCache, pairs: list[PosePair], metric: str, conf: RelPoseConfig
+    cache: FeatureCache, pairs: list[PosePair], matcher: Matcher, conf: RelPoseConfig
 ) -> tuple[list[dict], int]:
     """The rows of every pair (see :func:`_evaluate_pair`), in order, and the number of failed estimates."""
     rows: list[dict] = []
     failed = 0
     start = time.monotonic()
     for i, pair in enumerate(pairs):
-        row, fail = _evaluate_pair(cache, pair, metric, conf)
+        row, fail = _evaluate_pair(cache, pair, matcher, conf)
         rows.append(row)
         failed += fail
         if (i + 1) % 50 == 0 or i + 1 == len(pairs):
@@ -186,9 +188,13 @@ def _evaluate_pairs(
     x_label="threshold (deg)",
     lower_is_better=("mre", "mte"),
     table_keys=("acc@", "maa@", "mre", "mte"),
+    matches=True,
 )
-def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> BenchmarkResult:
-    """Relative-pose accuracy of the cached extractor's features on the pairs of ``conf``.
+def run_relpose(
+    cache: FeatureCache, conf: RelPoseConfig, out_dir: Path, matcher: Matcher | None = None
+) -> BenchmarkResult:
+    """Relative-pose accuracy of the cached extractor's features on the pairs of ``conf``, matched by ``matcher``
+    (default: mutual nearest neighbours, the paper's).
 
     Returns:
         metrics ``acc@<t>``, ``maa@<t>``, ``mre``, ``mte`` (median errors, degrees), ``pairs``, ``failed``; for IMC
@@ -197,9 +203,9 @@ def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> Benc
         the curve ``accuracy`` over thresholds 1..10 degrees.
     """
     pairs = read_relpose_pairs(conf)
-    metric = cache.extractor.metric
-    log.info("relpose: %d pairs (%s)", len(pairs), conf.format)
-    rows, failed = _evaluate_pairs(cache, pairs, metric, conf)
+    matcher = matcher or MutualNNMatcher(cache.extractor.metric)
+    log.info("relpose: %d pairs (%s), matcher %s", len(pairs), conf.format, matcher.label)
+    rows, failed = _evaluate_pairs(cache, pairs, matcher, conf)
     grouped = conf.format in ("imc", "trajectory")
     headline = "scene_mean" if conf.format == "imc" else "pooled"
     metrics = relpose_metrics(rows, conf.thresholds, grouped=grouped, headline=headline)
@@ -215,6 +221,8 @@ def run_relpose(cache: FeatureCache, conf: RelPoseConfig, out_dir: Path) -> Benc
             "acc@t": "fraction of pairs with max(rotation, translation) error < t degrees (the paper's mAA@t)",
             "maa@t": "mean of acc@1..acc@t (IMC 2021 / SuperGlue mAA)",
         },
+        "matcher": matcher.label,
+        "matcher_settings": matcher.identity(),
         "ransac": {
             "threshold_px": conf.ransac_threshold,
             "confidence": conf.ransac_confidence,

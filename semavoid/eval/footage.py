@@ -1,8 +1,9 @@
 """Figures of a run on video footage: a teacher-vs-student keypoint animation of the held-out frames, and the
 avoidance of both detectors on one photo with its class mask (the limit of a student trained on one scene).
 
-``python -m semavoid.eval.footage RUN_DIR --out docs/`` reads ``RUN_DIR/student.pt`` and the held-out frames that
-``data=video`` wrote (``RUN_DIR/video_frames/test``), and writes ``pedestrians.gif`` (or ``--mp4``).
+``python -m semavoid.eval.footage RUN_DIR --out docs/`` reads ``RUN_DIR/student.pt``, the run's teacher (its
+``.hydra/config.yaml``; the demo teacher when the run has none) and the held-out frames that ``data=video`` wrote
+(``RUN_DIR/video_frames/test``), and writes ``pedestrians.gif`` (or ``.mp4``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 from ..detectors import build_detector, load_detector
 from ..detectors.base import Detector
@@ -22,7 +24,7 @@ from ..errors import DataError, MissingResourceError
 from ..keypoints import kept_fraction, on_mask_fraction, select_keypoints
 from ..viz import draw_keypoints, overlay_grid
 
-__all__ = ["comparison_frame", "write_animation", "photo_avoidance", "main"]
+__all__ = ["comparison_frame", "write_animation", "photo_avoidance", "run_teacher", "main"]
 
 DEMO_TEACHER = {"name": "tiny_cnn", "width": 16, "weights": "demo-teacher"}
 
@@ -99,6 +101,16 @@ def _test_frames(run: Path, every: int, width: int) -> list[tuple[np.ndarray, np
     return out
 
 
+def run_teacher(run: Path) -> Detector:
+    """The teacher a run was trained with (the ``teacher`` section of ``run/.hydra/config.yaml``), in eval mode;
+    the shipped demo teacher when the run has no Hydra config."""
+    config = run / ".hydra" / "config.yaml"
+    if not config.is_file():
+        return build_detector(DEMO_TEACHER).eval()
+    spec = OmegaConf.to_container(OmegaConf.load(config).teacher, resolve=True)
+    return build_detector(spec).eval()
+
+
 def _photo_report(teacher: Detector, student: Detector, photo: Path, annotations: Path, out: Path) -> dict:
     """Avoidance on one photo with a COCO-format class mask, at its own size and with the shorter side at 256
     (the training scale); writes ``<out>/<photo stem>_keypoints.png``."""
@@ -137,8 +149,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--photo", type=Path, default=None, help="also measure one photo (e.g. astronaut.png) ...")
     ap.add_argument("--annotations", type=Path, default=None, help="... with its COCO-format person polygon")
     args = ap.parse_args(argv)
+    if (args.photo is None) != (args.annotations is None):
+        ap.error("--photo and --annotations go together (the photo and its COCO-format person polygon)")
     out = args.out or args.run
-    teacher, student = build_detector(DEMO_TEACHER).eval(), load_detector(args.run / "student.pt")
+    if not (args.run / "student.pt").is_file():
+        raise MissingResourceError(f"no student.pt in {args.run} (the run directory of semavoid +recipe=pedestrians)")
+    teacher, student = run_teacher(args.run), load_detector(args.run / "student.pt")
     pairs = _test_frames(args.run, args.every, args.width)
     path = write_animation(
         [comparison_frame(teacher, student, im, m, args.k) for im, m in pairs], out / args.name, args.fps

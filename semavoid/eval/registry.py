@@ -18,7 +18,7 @@ log = logging.getLogger("semavoid.eval")
 
 __all__ = [
     "BenchmarkResult", "Benchmark", "BENCHMARKS", "register_benchmark", "get_benchmark", "benchmark_config",
-    "load_plugins",
+    "load_plugins", "validated_config",
 ]  # fmt: skip
 
 
@@ -51,6 +51,7 @@ class Benchmark:
     lower_is_better: tuple[str, ...] = ()
     table_keys: tuple[str, ...] = ()
     log_x: bool = False
+    matches: bool = False
 
 
 BENCHMARKS: dict[str, Benchmark] = {}
@@ -64,6 +65,7 @@ def register_benchmark(
     lower_is_better: tuple[str, ...] = (),
     table_keys: tuple[str, ...] = (),
     log_x: bool = False,
+    matches: bool = False,
 ) -> Callable[[Callable[..., BenchmarkResult]], Callable[..., BenchmarkResult]]:
     """Decorator registering ``run(cache, conf, out_dir) -> BenchmarkResult`` under ``name``.
 
@@ -72,10 +74,14 @@ def register_benchmark(
         lower_is_better: metric-key prefixes where smaller wins (for the bold in comparison tables).
         table_keys: metric-key prefixes shown in comparison tables (overall values; per-subset keys hold a ``/``).
         log_x: plot the curves on a log x axis.
+        matches: the benchmark matches features: ``run`` also takes ``matcher=`` (a
+            :class:`~semavoid.eval.matchers.Matcher`, what ``matcher=mnn|lightglue`` builds).
     """
 
     def deco(fn: Callable[..., BenchmarkResult]) -> Callable[..., BenchmarkResult]:
-        BENCHMARKS[name] = Benchmark(name, schema, fn, x_label, tuple(lower_is_better), tuple(table_keys), log_x)
+        BENCHMARKS[name] = Benchmark(
+            name, schema, fn, x_label, tuple(lower_is_better), tuple(table_keys), log_x, matches
+        )
         return fn
 
     return deco
@@ -108,18 +114,24 @@ def get_benchmark(name: str) -> Benchmark:
     return BENCHMARKS[name]
 
 
-def benchmark_config(bench: Benchmark, conf: Mapping[str, Any]) -> Any:
-    """``conf`` validated against the benchmark's schema (a typo fails naming the key and the valid ones)."""
+def validated_config(schema: type, conf: Mapping[str, Any], what: str) -> Any:
+    """``conf`` (less its ``name`` key) as an instance of the dataclass ``schema``; an unknown key or a wrong type
+    fails in one line naming ``what`` (e.g. ``"benchmark hpatches"``) and the valid keys."""
     keys = {k for k in conf if k != "name"}
-    valid = set(bench.schema.__dataclass_fields__)
+    valid = set(schema.__dataclass_fields__)
     unknown = sorted(keys - valid)
     if unknown:
-        raise ConfigError(f"benchmark {bench.name} got unknown option(s) {unknown}; valid: {sorted(valid)}")
+        raise ConfigError(f"{what} got unknown option(s) {unknown}; valid: {sorted(valid)}")
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(bench.schema), {k: conf[k] for k in keys})
+        merged = OmegaConf.merge(OmegaConf.structured(schema), {k: conf[k] for k in keys})
     except Exception as exc:
-        raise ConfigError(f"benchmark {bench.name}: {exc}".splitlines()[0]) from None
+        raise ConfigError(f"{what}: {exc}".splitlines()[0]) from None
     return OmegaConf.to_object(merged)
+
+
+def benchmark_config(bench: Benchmark, conf: Mapping[str, Any]) -> Any:
+    """``conf`` validated against the benchmark's schema (a typo fails naming the key and the valid ones)."""
+    return validated_config(bench.schema, conf, f"benchmark {bench.name}")
 
 
 def result_paths(out_dir: Path) -> dict[str, Path]:

@@ -21,13 +21,17 @@ _PERCENT = ("on_mask@", "mma@", "mha@", "maa@", "acc@", "keypoints_in_mask@", "i
 
 
 def write_result(out_dir: Path, bench: Benchmark, method: str, result: BenchmarkResult) -> dict[str, Any]:
-    """Write ``results.json`` (``benchmark``, ``method`` and the metric keys, flat), ``items.csv`` and the curves.
+    """Write ``results.json`` (``benchmark``, ``method``, ``matcher`` where one matched, and the metric keys, flat),
+    ``items.csv`` and the curves.
 
     Returns:
         the JSON object written.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
-    flat = {"benchmark": bench.name, "method": method} | {k: json_number(v) for k, v in result.metrics.items()}
+    flat: dict[str, Any] = {"benchmark": bench.name, "method": method}
+    if "matcher" in result.info:  # the matching benchmarks: which matcher made the matches (mnn, lightglue:disk)
+        flat["matcher"] = str(result.info["matcher"])
+    flat |= {k: json_number(v) for k, v in result.metrics.items()}
     (out_dir / "results.json").write_text(json.dumps(flat, indent=2) + "\n")
     (out_dir / "info.json").write_text(json.dumps(result.info, indent=2, default=str) + "\n")
     if result.rows:

@@ -114,8 +114,9 @@ def register_features(name: str) -> Callable[[F], F]:
 
 
 def build_features(spec: Mapping[str, Any]) -> FeatureMethod:
-    """Make a feature method from ``{name: <registered name>, **options}`` (``label`` is ignored here)."""
-    kwargs = {k: v for k, v in dict(spec).items() if k != "label"}
+    """Make a feature method from ``{name: <registered name>, **options}`` (``label`` and ``lightglue``, the name
+    in tables and the LightGlue weights of ``matcher=lightglue``, are ignored here)."""
+    kwargs = {k: v for k, v in dict(spec).items() if k not in ("label", "lightglue")}
     name = kwargs.pop("name", None)
     if name not in FEATURE_METHODS:
         raise ConfigError(f"unknown feature method {name!r}; registered: {', '.join(sorted(FEATURE_METHODS))}")

@@ -14,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from ..config import instantiate_config
 from ..errors import ConfigError
 from ..eval.cache import FeatureCache
+from ..eval.matchers import build_matcher
 from ..eval.registry import Benchmark, BenchmarkResult, benchmark_config, get_benchmark
 from ..eval.report import comparison_table, write_curves, write_figures, write_result
 from ..features import GroundTruthMasker, PlainExtractor, SemanticFilter, build_features
@@ -25,6 +26,7 @@ __all__ = ["evaluate"]
 
 TOP_LEVEL = {
     "benchmark", "features", "compare", "compare_overrides", "sn", "semantic_filter", "cache", "task_name", "paths",
+    "matcher",
 }  # fmt: skip
 SN_SUFFIX = "+SN"
 
@@ -66,6 +68,16 @@ def _extractor(features: DictConfig, sn: bool, cfg: DictConfig) -> Any:
     return SemanticFilter(method, _masker(cfg.semantic_filter), mode=str(cfg.semantic_filter.get("mode", "filter")))
 
 
+def _matcher(bench: Benchmark, cfg: DictConfig, features: DictConfig, extractor: Any) -> Any:
+    """The matcher of ``cfg.matcher`` for one compared method (None for a benchmark that matches nothing)."""
+    conf = OmegaConf.to_container(cfg.matcher, resolve=True) if cfg.get("matcher") is not None else None
+    if not bench.matches:
+        if conf and conf.get("name") != "mnn":
+            raise ConfigError(f"benchmark {bench.name} matches no features: matcher={conf.get('name')} does not apply")
+        return None
+    return build_matcher(conf, extractor.method, OmegaConf.to_container(features, resolve=True))
+
+
 def _features_conf(name: str, cfg: DictConfig) -> DictConfig:
     """``conf/features/<name>.yaml`` (or a yaml file path), resolved against the evaluation's composed config."""
     path = Path(name)
@@ -90,12 +102,24 @@ def _label(features: DictConfig, fallback: str, sn: bool) -> str:
     return str(features.get("label") or fallback) + (SN_SUFFIX if sn else "")
 
 
-def _run_one(bench: Benchmark, conf: Any, extractor: Any, out_dir: Path, cache_mode: str) -> BenchmarkResult:
+def _run_one(
+    bench: Benchmark, conf: Any, extractor: Any, out_dir: Path, cache_mode: str, matcher: Any = None
+) -> BenchmarkResult:
     ensure_writable(out_dir)
     with FeatureCache(out_dir / "features.h5", extractor, mode=cache_mode) as cache:
-        result = bench.run(cache, conf, out_dir)
+        result = bench.run(cache, conf, out_dir, **({} if matcher is None else {"matcher": matcher}))
     result.info["features"] = extractor.identity()
     return result
+
+
+def _matcher_note(results: dict[str, BenchmarkResult]) -> str:
+    """The table's last line: which matcher made the matches of each method (nothing for other benchmarks)."""
+    used = {label: r.info["matcher"] for label, r in results.items() if "matcher" in r.info}
+    if not used:
+        return ""
+    if len(set(used.values())) == 1:
+        return f"\nmatcher: {next(iter(used.values()))}\n"
+    return "\nmatcher: " + ", ".join(f"{label} {m}" for label, m in used.items()) + "\n"
 
 
 def _check_compare_overrides() -> None:
@@ -128,9 +152,11 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     cache_mode = str(cfg.get("cache", "reuse"))
     if not cfg.compare:
         label = _label(cfg.features, "features", bool(cfg.sn))
-        result = _run_one(bench, conf, _extractor(cfg.features, bool(cfg.sn), cfg), out_dir, cache_mode)
+        extractor = _extractor(cfg.features, bool(cfg.sn), cfg)
+        matcher = _matcher(bench, cfg, cfg.features, extractor)
+        result = _run_one(bench, conf, extractor, out_dir, cache_mode, matcher)
         flat = write_result(out_dir, bench, label, result)
-        print(comparison_table(bench, {label: flat}))
+        print(comparison_table(bench, {label: flat}) + _matcher_note({label: result}))
         print(f"wrote {out_dir / 'results.json'}, items.csv and {', '.join(f'{c}.png' for c in result.curves)}")
         return {label: flat}
     _check_compare_overrides()
@@ -149,11 +175,13 @@ def _compare(cfg: DictConfig, bench: Benchmark, conf: Any, out_dir: Path, cache_
             raise ConfigError(f"two compared methods are both labelled {label!r}; give one a features label")
         sub = out_dir / label.replace("/", "_")
         log.info("evaluating %s", label)
-        results[label] = _run_one(bench, conf, _extractor(feats, sn, cfg), sub, cache_mode)
+        extractor = _extractor(feats, sn, cfg)
+        matcher = _matcher(bench, cfg, feats, extractor)
+        results[label] = _run_one(bench, conf, extractor, sub, cache_mode, matcher)
         flats[label] = write_result(sub, bench, label, results[label])
     write_curves(out_dir, bench, results)
     write_figures(out_dir, results)
-    table = comparison_table(bench, flats)
+    table = comparison_table(bench, flats) + _matcher_note(results)
     (out_dir / "comparison.md").write_text(table)
     (out_dir / "comparison.json").write_text(json.dumps(flats, indent=2) + "\n")
     print(table)

@@ -14,7 +14,7 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from ..config import MetricsConfig, StudentConfig, instantiate_config, section, validate_train_config
+from ..config import MetricsConfig, StudentConfig, SummaryConfig, instantiate_config, section, validate_train_config
 from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.registry import detector_spec_without_weights
@@ -22,9 +22,11 @@ from ..detectors.weights import weights_module
 from ..distill.checkpoint_io import AtomicCheckpointIO
 from ..distill.module import DistillationModule
 from ..errors import ConfigError, DataError, MissingResourceError
+from ..eval.matching_check import format_matching, matching_summary
 from ..eval.summary import format_summary, write_summary
 from ..io.weights import extract_state_dict, read_state_dict, refusal_reason, spec_sidecar
 from ..utils import ensure_writable
+from .ablations import run_ablations
 
 log = logging.getLogger("semavoid")
 
@@ -143,7 +145,10 @@ def _export(module: DistillationModule, student_spec: dict[str, Any], out_dir: P
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Run one training from a composed config and return the held-out summary (``{}`` on non-zero DDP ranks).
 
-    The student that is exported (``student.pt``) and summarised is the best checkpoint by validation KL.
+    The student that is exported (``student.pt``) and summarised is the best checkpoint by validation KL. With
+    ``summary.matching`` the summary adds the teacher's and the student's matching figures; with ``ablations``
+    each ablation is trained afterwards into its sub-folder and its figures join the summary
+    (:func:`~semavoid.pipelines.ablations.run_ablations`).
     """
     validate_train_config(cfg)
     if cfg.trainer.get("accelerator") in ("gpu", "cuda") and not torch.cuda.is_available():
@@ -160,12 +165,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
     if best and Path(best).is_file():
         module.student.load_state_dict(extract_state_dict(read_state_dict(best)))
-        log.info("summary uses the best checkpoint by val/kl: %s", best)
+        log.info("summary uses the best checkpoint by %s: %s", trainer.checkpoint_callback.monitor or "step", best)
     if not trainer.is_global_zero:
-        return {}
+        return run_ablations(cfg, {}, out_dir, train)  # every process trains them
     if cfg.get("export_student", True):
         _export(module, student_spec, out_dir)
     metrics = section(cfg.metrics, MetricsConfig, "metrics")
+    summary_cfg = section(cfg.summary, SummaryConfig, "summary")
+    device = trainer.strategy.root_device  # Lightning moved the module back to the CPU after fit
+    extra = {"global_step": int(trainer.global_step), "seed": int(cfg.seed)}
+    if summary_cfg.matching is not None:
+        extra |= matching_summary(out_dir, module.teacher, module.student, summary_cfg.matching, device)
     summary = write_summary(
         out_dir,
         module.teacher,
@@ -177,10 +187,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         nms=metrics.nms,
         border=metrics.border,
         radius=metrics.kept_radius,
-        max_batches=cfg.summary.max_batches,
-        device=trainer.strategy.root_device,  # Lightning moved the module back to the CPU after fit
-        extra={"global_step": int(trainer.global_step), "seed": int(cfg.seed)},
+        max_batches=summary_cfg.max_batches,
+        device=device,
+        extra=extra,
     )
     print(format_summary(summary))
+    if summary_cfg.matching is not None:
+        print(format_matching(summary))
     print(f"wrote {out_dir / 'summary.json'}, avoidance_curve.png, overlays.png")
-    return summary
+    return run_ablations(cfg, summary, out_dir, train)

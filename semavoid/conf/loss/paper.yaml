@@ -7,3 +7,6 @@ max_skips_in_a_row: 100
 # Pull the student's dense descriptors towards the teacher's on unmasked pixels (DISK/ALIKED/XFeat; 0 = off).
 descriptor_weight: 0.0
 descriptor: cosine
+# Cells per image the descriptor term is evaluated on, drawn at random among the unmasked ones at every step (an
+# unbiased estimate of the mean over all of them; only the drawn cells get a gradient); null = every cell.
+descriptor_samples: 1024

@@ -6,3 +6,6 @@ nonfinite_teacher: skip_step
 max_skips_in_a_row: 100
 descriptor_weight: 1.0
 descriptor: cosine
+# Cells per image the descriptor term is evaluated on, drawn at random among the unmasked ones at every step (an
+# unbiased estimate of the mean over all of them; only the drawn cells get a gradient); null = every cell.
+descriptor_samples: 1024

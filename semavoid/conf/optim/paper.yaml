@@ -8,3 +8,5 @@ plateau_factor: 0.5
 plateau_patience: 30
 plateau_threshold: 1.0e-4
 min_lr: 0.0
+# steps by which a cosine decay (after the warm-up) brings the lr to min_lr; 0 = none, as in the paper
+decay_steps: 0

@@ -1,7 +1,8 @@
 # @package _global_
 # The paper's schedule (as misanthrope_dedode: COCO 2017 person masks, AdamW 5e-4, warm-up, plateau, 60k steps,
 # batch 14, AMP) on a shared-backbone detector whose descriptors are kept: the student starts from the teacher and
-# its dense descriptors are pulled towards the frozen teacher's on unmasked pixels (loss=preserve_descriptors).
+# its dense descriptors are pulled towards the frozen teacher's on unmasked pixels (loss=preserve_descriptors: on
+# 1024 unmasked cells per image drawn at random at every step, loss.descriptor_samples; null = on all of them).
 # Teacher and student: XFeat (kornia): 64-D descriptors at 1/8, size a multiple of 32.
 # Ablation sweep: -m loss.descriptor_weight=0,1 student.trainable=all,detection_head
 defaults:

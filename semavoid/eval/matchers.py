@@ -1,0 +1,144 @@
+"""Matchers: what turns the features of two images into index pairs (``matcher=mnn | lightglue`` in ``semavoid-eval``).
+
+Every matching benchmark calls :meth:`Matcher.match` only, so a new matcher is one :class:`Matcher` subclass and a
+builder registered with :func:`register_matcher` under the name its ``conf/matcher/<name>.yaml`` gives; its config
+is validated against a dataclass schema, so a misspelt option fails before any extraction.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..features import FeatureMethod, Features
+from ..io.images import load_rgb
+from .cache import FeatureCache
+from .matching import mutual_nn_match
+from .registry import validated_config
+
+__all__ = ["Matcher", "MutualNNMatcher", "MNNConfig", "MATCHERS", "register_matcher", "build_matcher", "image_size"]
+
+# (W, H) of an image, as FeatureCache.image_size returns it
+ImageSize = tuple[int, int]
+
+
+def image_size(cache: FeatureCache, name: str, path: str | Path) -> ImageSize:
+    """``(W, H)`` of image ``name`` from the cache (what a matcher's ``size`` is), reading ``path`` only when the
+    cache has none."""
+    size = cache.image_size(name)
+    if size is None:
+        img = load_rgb(path)
+        size = (img.shape[1], img.shape[0])
+    return size
+
+
+class Matcher(ABC):
+    """Index pairs between the features of two images.
+
+    Attributes:
+        name: the registered name (``conf/matcher/<name>.yaml``).
+    """
+
+    name: ClassVar[str]
+
+    @abstractmethod
+    def match(self, f0: Features, f1: Features, size0: ImageSize, size1: ImageSize) -> np.ndarray:
+        """Match the features of two images.
+
+        Args:
+            f0: features of image 0 (``N0`` keypoints).
+            f1: features of image 1 (``N1`` keypoints).
+            size0: ``(W, H)`` of image 0, the pixels its keypoints refer to.
+            size1: ``(W, H)`` of image 1.
+
+        Returns:
+            ``(M,2)`` int64 pairs ``(i0, i1)`` of indices into ``f0`` and ``f1``.
+        """
+
+    def identity(self) -> dict[str, Any]:
+        """Everything that changes the matches (written to the benchmark's ``info.json``)."""
+        return {"name": self.name}
+
+    @property
+    def label(self) -> str:
+        """Short name for tables and ``results.json`` (e.g. ``mnn``, ``lightglue:disk``)."""
+        return self.name
+
+
+@dataclass
+class MNNConfig:
+    """``matcher`` section of ``matcher=mnn``: no options (the distance is the descriptor's, L2 or Hamming)."""
+
+    name: str = "mnn"
+
+
+class MutualNNMatcher(Matcher):
+    """Brute-force mutual nearest neighbours of the descriptors (:func:`~semavoid.eval.matching.mutual_nn_match`),
+    the matcher of every benchmark in the paper.
+
+    Args:
+        metric: ``"l2"`` or ``"hamming"``, the feature method's ``metric``.
+    """
+
+    name = "mnn"
+
+    def __init__(self, metric: str = "l2"):
+        self.metric = str(metric)
+
+    def match(self, f0: Features, f1: Features, size0: ImageSize, size1: ImageSize) -> np.ndarray:
+        return mutual_nn_match(f0.descriptors, f1.descriptors, self.metric)
+
+    def identity(self) -> dict[str, Any]:
+        return super().identity() | {"metric": self.metric}
+
+
+# builder(validated config, feature method, features config mapping) -> Matcher
+MatcherBuilder = Callable[[Any, FeatureMethod, Mapping[str, Any]], Matcher]
+MATCHERS: dict[str, tuple[type, MatcherBuilder]] = {}
+
+
+def register_matcher(name: str, schema: type) -> Callable[[MatcherBuilder], MatcherBuilder]:
+    """Decorator registering ``build(conf, method, features_spec) -> Matcher`` as ``matcher=<name>``.
+
+    Args:
+        name: the matcher's name, the ``name`` key of its config.
+        schema: dataclass of its config (``conf`` is an instance); unknown keys are refused.
+    """
+
+    def deco(build: MatcherBuilder) -> MatcherBuilder:
+        MATCHERS[name] = (schema, build)
+        return build
+
+    return deco
+
+
+@register_matcher("mnn", MNNConfig)
+def _build_mnn(conf: MNNConfig, method: FeatureMethod, spec: Mapping[str, Any]) -> Matcher:
+    return MutualNNMatcher(method.metric)
+
+
+def build_matcher(
+    conf: Mapping[str, Any] | None, method: FeatureMethod, spec: Mapping[str, Any] | None = None
+) -> Matcher:
+    """The matcher ``conf`` names, for the features of ``method``.
+
+    Args:
+        conf: the ``matcher`` config, ``{name: mnn | lightglue, **options}``; None is ``mnn``.
+        method: the compared feature method (its metric; the LightGlue weights trained for it).
+        spec: its features config (``lightglue: <weights>`` there names the LightGlue weights).
+
+    Raises:
+        ConfigError: an unknown matcher or option, or options the matcher refuses (one line, with the valid ones).
+    """
+    conf = dict(conf or {"name": "mnn"})
+    name = conf.get("name")
+    if name not in MATCHERS:
+        raise ConfigError(f"unknown matcher {name!r}; valid: {', '.join(sorted(MATCHERS))}")
+    schema, build = MATCHERS[name]
+    return build(validated_config(schema, conf, f"matcher {name}"), method, dict(spec or {}))

@@ -1,0 +1,132 @@
+"""The summary's matching check: do a distilled student's own descriptors still match as the teacher's do?
+
+A download-free HPatches-layout set is written from scikit-image photos under random homographies
+(:func:`~semavoid.eval.make_hpatches.write_homography_sequences`), and every detector is measured on it by the
+``hpatches`` benchmark (:func:`~semavoid.eval.bench_hpatches.run_hpatches`: mutual-nearest-neighbour matches of the
+detector's own descriptors, MMA and MHA).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..config import MatchingCheckConfig
+from ..detectors.base import Detector
+from ..errors import ConfigError, MissingResourceError
+from ..features import PlainExtractor
+from ..features.dense import DetectorFeatures
+from .bench_hpatches import HPatchesConfig, run_hpatches
+from .cache import FeatureCache
+from .make_hpatches import write_homography_sequences
+
+log = logging.getLogger("semavoid")
+
+__all__ = [
+    "PHOTOS",
+    "skimage_photo",
+    "write_photo_sequences",
+    "matching_figures",
+    "matching_summary",
+    "format_matching",
+]
+
+
+# photos that scikit-image ships in its wheel (the others of skimage.data are downloaded on first use)
+PHOTOS = (
+    "astronaut", "brick", "camera", "cat", "chelsea", "clock", "coffee", "coins", "colorwheel", "grass", "gravel",
+    "hubble_deep_field", "immunohistochemistry", "logo", "moon", "page", "rocket", "stereo_motorcycle", "text",
+)  # fmt: skip
+
+
+def skimage_photo(name: str) -> np.ndarray:
+    """``skimage.data.<name>()`` (one of :data:`PHOTOS`) as ``(H,W,3)`` uint8 RGB (grey repeated, alpha dropped).
+
+    Raises:
+        ConfigError: not one of :data:`PHOTOS`. MissingResourceError: scikit-image is not installed, or this version
+            does not ship the photo.
+    """
+    if name not in PHOTOS:
+        raise ConfigError(f"summary.matching.photos: {name!r} is not a photo of skimage.data; choose from {PHOTOS}")
+    try:
+        from skimage import data
+
+        photo = getattr(data, name)()
+    except ImportError as exc:  # no scikit-image, or a photo it would download (it asks for pooch)
+        raise MissingResourceError(
+            f"summary.matching needs scikit-image's photo {name!r} ({exc.__class__.__name__}: {str(exc)[:80]}): "
+            "pip install scikit-image, or summary.matching=null to leave the matching figures out"
+        ) from None
+    photo = np.asarray(photo[0] if isinstance(photo, tuple) else photo)  # stereo pairs: the left image
+    photo = photo.astype(np.uint8) * 255 if photo.dtype == bool else photo.astype(np.uint8)
+    return np.ascontiguousarray(np.repeat(photo[..., None], 3, 2) if photo.ndim == 2 else photo[..., :3])
+
+
+def write_photo_sequences(root: str | Path, conf: MatchingCheckConfig) -> list[str]:
+    """Write one viewpoint sequence ``v_<photo>`` per photo of ``conf`` under ``root``; return their names."""
+    photos = {f"v_{name}": skimage_photo(name) for name in conf.photos}
+    if not photos:
+        raise ConfigError("summary.matching.photos is empty: name at least one skimage.data photo")
+    return write_homography_sequences(root, photos, seed=conf.seed, size=tuple(conf.size), strength=conf.strength)
+
+
+def matching_figures(
+    detectors: Mapping[str, Detector],
+    root: str | Path,
+    sequences: list[str],
+    conf: MatchingCheckConfig,
+    device: str | torch.device = "cpu",
+) -> dict[str, float]:
+    """``{<role>_mma@t, <role>_mha@t}`` of each detector (with descriptors of its own) on ``sequences`` of ``root``.
+
+    Args:
+        detectors: role (e.g. ``teacher``, ``student``) -> detector with ``descriptor_dim > 0``.
+        root: an HPatches-layout folder (:func:`write_photo_sequences`).
+        sequences: the sequence folders to measure.
+        conf: keypoint budget, NMS and thresholds.
+        device: where the detectors run.
+    """
+    bench = HPatchesConfig(
+        root=str(root), sequences=list(sequences), thresholds=list(conf.thresholds), max_keypoints=conf.max_keypoints
+    )
+    out: dict[str, float] = {}
+    for role, detector in detectors.items():
+        method = DetectorFeatures(
+            detector, {"name": "own"}, max_keypoints=conf.max_keypoints, nms=conf.nms, device=str(device)
+        )
+        with FeatureCache(None, PlainExtractor(method)) as cache:  # nothing to reuse: the weights just changed
+            metrics = run_hpatches(cache, bench, Path(root)).metrics
+        for t in conf.thresholds:
+            out |= {f"{role}_{m}@{t:g}": round(float(metrics[f"{m}@{t:g}"]), 6) for m in ("mma", "mha")}
+    return out
+
+
+def matching_summary(
+    out_dir: str | Path,
+    teacher: Detector,
+    student: Detector,
+    conf: MatchingCheckConfig,
+    device: str | torch.device = "cpu",
+) -> dict[str, float]:
+    """Write the photo set into ``out_dir/matching_photos`` and return the teacher's and the student's figures
+    (``teacher_mma@t``, ``teacher_mha@t``, ``student_mma@t``, ``student_mha@t``) for ``summary.json``."""
+    root = Path(out_dir) / "matching_photos"
+    sequences = write_photo_sequences(root, conf)
+    log.info("matching check on %d photo sequences in %s", len(sequences), root)
+    return matching_figures({"teacher": teacher, "student": student}, root, sequences, conf, device)
+
+
+def format_matching(summary: Mapping[str, Any], roles: tuple[str, ...] = ("teacher", "student")) -> str:
+    """One line per role with its ``mma@t`` / ``mha@t`` figures of ``summary`` (empty when there are none)."""
+    lines = []
+    for role in roles:
+        keys = (f"{role}_mma@", f"{role}_mha@")
+        figures = {k.removeprefix(f"{role}_"): v for k, v in summary.items() if k.startswith(keys)}
+        if figures:
+            lines.append(f"  {role:<8}: " + ", ".join(f"{k} {100 * v:.1f}%" for k, v in figures.items()))
+    return ("matching (own descriptors, mutual NN):\n" + "\n".join(lines)) if lines else ""
