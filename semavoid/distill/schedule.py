@@ -14,25 +14,25 @@ __all__ = ["WarmupPlateau"]
 class WarmupPlateau(LRScheduler):
     """``lr(step) = scale * warmup(step) * decay(step)``, stepped once per optimizer step.
 
-        ``warmup`` rises linearly from ``start_lr`` at step 0 to the optimizer's lr at ``warmup_steps``, then stays at 1.
-        ``scale`` starts at 1 and is multiplied by ``factor`` when :meth:`report` has seen ``patience`` consecutive
-        validations without improvement (the paper: "halve the learning rate if no improvement is observed for 30
-        consecutive validation runs"). Unlike ``torch.optim.lr_scheduler.ReduceLROnPlateau`` it reduces *at* the
-        ``patience``-th stale validation, not after ``patience + 1``, and it counts validations, not scheduler steps,
-        whatever the validation interval. Improvement means ``value < best * (1 - threshold)`` (``value < best`` for a
-        non-positive best). ``decay`` is 1 unless ``decay_steps`` is set: then it falls from 1 at the end of the warm-up
+    ``warmup`` rises linearly from ``start_lr`` at step 0 to the optimizer's lr at ``warmup_steps``, then stays at 1.
+    ``scale`` starts at 1 and is multiplied by ``factor`` when :meth:`report` has seen ``patience`` consecutive
+    validations without improvement (the paper: "halve the learning rate if no improvement is observed for 30
+    consecutive validation runs"). Unlike ``torch.optim.lr_scheduler.ReduceLROnPlateau`` it reduces *at* the
+    ``patience``-th stale validation, not after ``patience + 1``, and it counts validations, not scheduler steps,
+    whatever the validation interval. Improvement means ``value < best * (1 - threshold)`` (``value < best`` for a
+    non-positive best). ``decay`` is 1 unless ``decay_steps`` is set: then it falls from 1 at the end of the warm-up
     to 0 at step ``decay_steps`` along half a cosine (a short run ends at its lowest lr instead of mid-stride; the paper
     has no decay). The whole state (step, scale, best, stale count) is in ``state_dict`` for resuming.
 
-        Args:
-            optimizer: the optimizer (its ``lr`` is the peak).
-            warmup_steps: steps of the linear warm-up (0 for none).
-            start_lr: lr at step 0.
-            factor: multiplier on a plateau, in (0, 1).
-            patience: stale validations that trigger a reduction (>= 1).
-            threshold: relative improvement that counts.
-            min_lr: the lr never goes below this.
-            decay_steps: the step at which the cosine decay reaches 0 (0: no decay); more than ``warmup_steps``.
+    Args:
+        optimizer: the optimizer (its ``lr`` is the peak).
+        warmup_steps: steps of the linear warm-up (0 for none).
+        start_lr: lr at step 0.
+        factor: multiplier on a plateau, in (0, 1).
+        patience: stale validations that trigger a reduction (>= 1).
+        threshold: relative improvement that counts.
+        min_lr: the lr never goes below this.
+        decay_steps: the step at which the cosine decay reaches 0 (0: no decay); more than ``warmup_steps``.
     """
 
     def __init__(
