@@ -1,4 +1,4 @@
-"""Structured schemas of the config sections that are not instantiated by ``_target_``, and the start-up check.
+"""The start-up check of a training config, over the section schemas of :mod:`semavoid.schemas`.
 
 Every section is validated where it enters: unknown keys (typos) and wrong types fail with the valid keys listed.
 Instantiated sections (``data``, detectors) are checked against their constructor's signature.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from typing import Any
 
 from hydra.utils import get_method, instantiate
@@ -16,6 +16,15 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from .errors import ConfigError, SemavoidError
+from .schemas import (
+    LossConfig,
+    MatchingCheckConfig,
+    MetricsConfig,
+    OptimConfig,
+    PathsConfig,
+    StudentConfig,
+    SummaryConfig,
+)
 from .utils import check_kwargs
 
 __all__ = [
@@ -32,130 +41,6 @@ __all__ = [
     "validate_train_config",
     "ablation_configs",
 ]
-
-
-@dataclass
-class LossConfig:
-    """``loss`` section.
-
-    Attributes:
-        mass_weight: weight of the optional extra term on the student's probability mass m on the mask; 0 in the
-            paper's recipes.
-        mass_form: ``linear`` adds ``w * m``; ``log`` adds ``w * log(1 + m / mass_floor)``, whose push on the mask
-            does not fade as m shrinks (it fades only once m is below ``mass_floor``).
-        mass_floor: see ``mass_form``.
-        train_dilate: pixels by which training masks are grown for the loss only (metrics use exact masks).
-        nonfinite_teacher: ``skip_step``: NaN/inf teacher logits in any image on any process skip the optimizer step
-            on every process (as AMP's GradScaler does for non-finite gradients); ``skip_image``: only those images
-            leave the loss. Either way they are counted. A step with no usable image anywhere is always skipped.
-        max_skips_in_a_row: this many skipped steps in a row stop the training with an error (the masks or the
-            teacher are broken; the last checkpoint is kept).
-        descriptor_weight: weight λ of the term that pulls the student's dense descriptors towards the frozen
-            teacher's on unmasked pixels (:func:`~semavoid.losses.descriptor_distillation`); 0 in the paper. Needs a
-            detector with descriptors of its own (DISK, ALIKED, XFeat).
-        descriptor: ``cosine`` (``1 - cos``) or ``l2`` (squared distance of the normalised descriptors).
-        descriptor_samples: cells per image on which the descriptor term is evaluated, drawn uniformly at random
-            among the unmasked ones at every step (an unbiased estimate of the mean over all of them; only the drawn
-            cells are normalised and get a gradient); ``null`` or 0: every unmasked cell.
-    """
-
-    mass_weight: float = 0.0
-    mass_form: str = "linear"
-    mass_floor: float = 1e-3
-    train_dilate: int = 0
-    nonfinite_teacher: str = "skip_step"
-    max_skips_in_a_row: int = 100
-    descriptor_weight: float = 0.0
-    descriptor: str = "cosine"
-    descriptor_samples: int | None = 1024
-
-
-@dataclass
-class OptimConfig:
-    """``optim`` section: AdamW and the warm-up + plateau schedule (see :class:`~semavoid.distill.WarmupPlateau`);
-    ``decay_steps`` > 0 adds a cosine decay that reaches 0 at that step (0 in the paper)."""
-
-    lr: float = 5e-4
-    weight_decay: float = 1e-4
-    betas: tuple[float, float] = (0.9, 0.999)
-    warmup_steps: int = 500
-    warmup_start_lr: float = 1e-9
-    plateau_factor: float = 0.5
-    plateau_patience: int = 30
-    plateau_threshold: float = 1e-4
-    min_lr: float = 0.0
-    decay_steps: int = 0
-
-
-@dataclass
-class MetricsConfig:
-    """``metrics`` section: how keypoints are chosen for avoidance metrics.
-
-    Attributes:
-        ks: keypoint budgets for on-mask rates and the avoidance curve.
-        k: the budget reported in ``summary.json``.
-        nms: odd NMS window (0 = none).
-        border: border pixels without keypoints.
-        kept_radius: pixels within which a student keypoint reproduces a teacher keypoint.
-    """
-
-    ks: list[int] = field(default_factory=lambda: [16, 32, 64, 128, 256])
-    k: int = 64
-    nms: int = 5
-    border: int = 0
-    kept_radius: float = 2.0
-
-
-@dataclass
-class MatchingCheckConfig:
-    """``summary.matching``: teacher and student matched on an HPatches-layout set of scikit-image photos.
-
-    Each of ``photos`` (``skimage.data`` names), resized to ``size`` (width, height), becomes a sequence ``v_<name>``
-    of 5 random homographies (corners moved by up to ``strength`` of the size; ``seed``). Each detector gives its
-    ``max_keypoints`` top logits (``nms`` window) with its own descriptors, matched by mutual nearest neighbours;
-    ``teacher_mma@t``, ``student_mma@t``, ``teacher_mha@t``, ``student_mha@t`` are reported at ``thresholds`` px.
-    """
-
-    photos: list[str] = field(default_factory=lambda: ["astronaut", "coffee", "chelsea", "rocket", "camera"])
-    size: tuple[int, int] = (320, 240)
-    strength: float = 0.08
-    seed: int = 0
-    max_keypoints: int = 1024
-    nms: int = 3
-    thresholds: list[float] = field(default_factory=lambda: [3.0])
-
-
-@dataclass
-class SummaryConfig:
-    """``summary`` section: ``max_batches`` limits the held-out summary (null = the whole test split);
-    ``matching`` (null = off) adds the matching figures of :class:`MatchingCheckConfig`."""
-
-    max_batches: int | None = None
-    matching: MatchingCheckConfig | None = None
-
-
-@dataclass
-class PathsConfig:
-    """``paths`` section."""
-
-    output_dir: str = "."
-
-
-@dataclass
-class StudentConfig:
-    """``student`` section.
-
-    Attributes:
-        init: ``teacher`` (copy the teacher's weights) or ``scratch``.
-        trainable: ``all`` (every parameter) or ``detection_head`` (only those that make the keypoint map, see
-            :func:`~semavoid.detectors.train_detection_only`; everything shared with the descriptors stays
-            bit-identical).
-        detector: the student's detector spec.
-    """
-
-    init: str = "teacher"
-    trainable: str = "all"
-    detector: dict[str, Any] = field(default_factory=dict)
 
 
 def section(cfg: Any, schema: type, name: str) -> Any:

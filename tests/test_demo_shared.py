@@ -165,10 +165,17 @@ def test_matching_figures_separate_real_descriptors_from_noise(tmp_path):
     conf = MatchingCheckConfig(photos=["astronaut"], size=(160, 120), max_keypoints=256)
     seqs = write_photo_sequences(tmp_path, conf)
     assert seqs == ["v_astronaut"] and (tmp_path / "v_astronaut" / "H_1_6").is_file()
-    got = matching_figures({"sift": DenseSIFTDetector(), "noise": _NoiseDescriptors()}, tmp_path, seqs, conf)
-    assert set(got) == {"sift_mma@3", "sift_mha@3", "noise_mma@3", "noise_mha@3"}
+    sift = DenseSIFTDetector()
+    detectors = {"sift": sift, "copy": sift, "noise": _NoiseDescriptors()}
+    got = matching_figures(detectors, tmp_path, seqs, conf, reference="sift")
+    assert set(got) == {
+        f"{r}_{m}@3" for r in ("sift", "copy", "noise", "copy_cross", "noise_cross") for m in ("mma", "mha")
+    }
     assert got["sift_mma@3"] > 0.8 and got["sift_mha@3"] == 1.0
     assert got["noise_mma@3"] < 0.2 and got["noise_mha@3"] == 0.0
+    # against the reference's own features on image 1: the same detector scores as itself, noise as noise
+    assert got["copy_cross_mma@3"] == got["copy_mma@3"] == got["sift_mma@3"]
+    assert got["noise_cross_mma@3"] < 0.2 and got["noise_cross_mha@3"] == 0.0
 
 
 def test_ablation_overrides_output_and_renamed_figures(tmp_path):
@@ -178,7 +185,7 @@ def test_ablation_overrides_output_and_renamed_figures(tmp_path):
     assert list(runs) == ["naive"]
     naive = runs["naive"]
     assert naive.student.trainable == "all" and naive.loss.descriptor_weight == 0.0 and not naive.ablations
-    assert naive.paths.output_dir == f"{tmp_path}/naive" and cfg.student.trainable == "detection_head"
+    assert naive.paths.output_dir == f"{tmp_path}/naive" and cfg.loss.descriptor_weight == 1.0  # the main run's λ
     bad = compose_config(["+recipe=demo_shared", 'ablations.naive=["loss.descriptor_wieght=0"]'], str(tmp_path))
     with pytest.raises(ConfigError, match="ablations.naive: 'loss.descriptor_wieght=0'"):
         validate_train_config(bad)
@@ -186,9 +193,10 @@ def test_ablation_overrides_output_and_renamed_figures(tmp_path):
     with pytest.raises(ConfigError, match="ablations.naive: student.trainable"):
         validate_train_config(bad)
     summary = {"teacher_on_mask": 0.3, "student_on_mask": 0.01, "kept_unmasked": 0.9, "reduction": 30.0,
-               "teacher_mma@3": 0.8, "student_mma@3": 0.5, "k": 64}  # fmt: skip
+               "teacher_mma@3": 0.8, "student_mma@3": 0.5, "student_cross_mha@3": 0.4, "k": 64}  # fmt: skip
     assert ablation_figures("naive", summary) == {
-        "naive_on_mask": 0.01, "naive_mma@3": 0.5, "naive_kept_unmasked": 0.9, "naive_reduction": 30.0
+        "naive_on_mask": 0.01, "naive_mma@3": 0.5, "naive_cross_mha@3": 0.4, "naive_kept_unmasked": 0.9,
+        "naive_reduction": 30.0,
     }  # fmt: skip
 
 
@@ -220,6 +228,7 @@ def test_demo_shared_recipe_end_to_end_writes_the_matching_and_naive_figures(tmp
     assert res.returncode == 0, res.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     for key in ("teacher_mma@3", "student_mma@3", "teacher_mha@3", "student_mha@3", "naive_mma@3", "naive_mha@3",
+                "student_cross_mma@3", "student_cross_mha@3", "naive_cross_mma@3", "naive_cross_mha@3",
                 "naive_on_mask", "naive_kept_unmasked", "student_on_mask", "kept_unmasked"):  # fmt: skip
         assert isinstance(summary[key], float), key
     assert summary["seed"] == 3 and summary["ablations"]["naive"] == [

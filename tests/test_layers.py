@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1] / "semavoid"
 # layer are independent of each other.
 LAYERS: list[set[str]] = [
     {"errors"},
-    {"utils", "_torchvision"},
+    {"utils", "_torchvision", "schemas"},
     {"config", "io"},
     {"keypoints", "losses", "viz"},
     {"metrics"},

@@ -69,7 +69,7 @@ class TinySharedCNN(Detector):
     :meth:`forward` runs the encoder and the keypoint head only; :meth:`dense` runs both heads on one encoder pass.
     :meth:`describe` samples the map bilinearly (:func:`sample_descriptor_grid`) and L2-normalises.
     :meth:`detection_parameters` is the keypoint head, so ``student.trainable=detection_head`` keeps the encoder and
-    the descriptors bit-identical. ``width=16, descriptor_dim=128, descriptor_stride=2`` has 184,546 parameters.
+    the descriptors bit-identical. ``width=16, descriptor_dim=128, descriptor_stride=2`` has 184,833 parameters.
 
     Args:
         width: channels at full resolution (doubled at 1/2, quadrupled below).

@@ -3,7 +3,8 @@
 A download-free HPatches-layout set is written from scikit-image photos under random homographies
 (:func:`~semavoid.eval.make_hpatches.write_homography_sequences`), and every detector is measured on it by the
 ``hpatches`` benchmark (:func:`~semavoid.eval.bench_hpatches.run_hpatches`: mutual-nearest-neighbour matches of the
-detector's own descriptors, MMA and MHA).
+detector's own descriptors, MMA and MHA), alone and against the teacher's features on each sequence's first image
+(:class:`AgainstReference`): a student can match well with itself and no longer with what its teacher built.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import torch
 from ..config import MatchingCheckConfig
 from ..detectors.base import Detector
 from ..errors import ConfigError, MissingResourceError
-from ..features import PlainExtractor
+from ..features import FeatureMethod, Features, PlainExtractor
 from ..features.dense import DetectorFeatures
 from .bench_hpatches import HPatchesConfig, run_hpatches
 from .cache import FeatureCache
@@ -28,6 +29,7 @@ from .make_hpatches import write_homography_sequences
 log = logging.getLogger("semavoid")
 
 __all__ = [
+    "AgainstReference",
     "PHOTOS",
     "skimage_photo",
     "write_photo_sequences",
@@ -75,14 +77,41 @@ def write_photo_sequences(root: str | Path, conf: MatchingCheckConfig) -> list[s
     return write_homography_sequences(root, photos, seed=conf.seed, size=tuple(conf.size), strength=conf.strength)
 
 
+class AgainstReference:
+    """An extractor for the ``hpatches`` benchmark: ``reference``'s features on image 1 of every sequence (the map
+    a deployed model built), ``query``'s on images 2..6, so MMA and MHA measure whether ``query``'s descriptors
+    still match ``reference``'s (hloc-style image names ``<sequence>/1.ppm``)."""
+
+    def __init__(self, reference: FeatureMethod, query: FeatureMethod):
+        self.reference, self.query = reference, query
+        self.max_keypoints, self.metric = query.max_keypoints, query.metric
+
+    def __call__(self, image: np.ndarray, record: Mapping[str, Any]) -> Features:
+        """Features of ``image`` (``(H,W,3)`` uint8) by the reference (image 1) or the query (any other)."""
+        return (self.reference if Path(str(record["name"])).stem == "1" else self.query).extract(image)
+
+    def identity(self) -> dict[str, Any]:
+        """Both methods' identities."""
+        return {"reference": self.reference.identity(), "query": self.query.identity()}
+
+
+def _hpatches(extractor: Any, bench: HPatchesConfig, prefix: str, thresholds: list[float]) -> dict[str, float]:
+    with FeatureCache(None, extractor) as cache:  # nothing to reuse: the weights just changed
+        metrics = run_hpatches(cache, bench, Path(bench.root)).metrics
+    return {f"{prefix}_{m}@{t:g}": round(float(metrics[f"{m}@{t:g}"]), 6) for t in thresholds for m in ("mma", "mha")}
+
+
 def matching_figures(
     detectors: Mapping[str, Detector],
     root: str | Path,
     sequences: list[str],
     conf: MatchingCheckConfig,
     device: str | torch.device = "cpu",
+    reference: str | None = None,
 ) -> dict[str, float]:
-    """``{<role>_mma@t, <role>_mha@t}`` of each detector (with descriptors of its own) on ``sequences`` of ``root``.
+    """``{<role>_mma@t, <role>_mha@t}`` of each detector (with descriptors of its own) on ``sequences`` of ``root``;
+    with ``reference``, also ``<role>_cross_mma@t`` / ``<role>_cross_mha@t`` of every other role: image 1 described
+    by the reference detector, the others by that role's (:class:`AgainstReference`).
 
     Args:
         detectors: role (e.g. ``teacher``, ``student``) -> detector with ``descriptor_dim > 0``.
@@ -90,19 +119,20 @@ def matching_figures(
         sequences: the sequence folders to measure.
         conf: keypoint budget, NMS and thresholds.
         device: where the detectors run.
+        reference: the role whose features the others are also matched against (e.g. ``teacher``).
     """
     bench = HPatchesConfig(
         root=str(root), sequences=list(sequences), thresholds=list(conf.thresholds), max_keypoints=conf.max_keypoints
     )
+    methods = {
+        role: DetectorFeatures(det, {"name": "own"}, max_keypoints=conf.max_keypoints, nms=conf.nms, device=str(device))
+        for role, det in detectors.items()
+    }
     out: dict[str, float] = {}
-    for role, detector in detectors.items():
-        method = DetectorFeatures(
-            detector, {"name": "own"}, max_keypoints=conf.max_keypoints, nms=conf.nms, device=str(device)
-        )
-        with FeatureCache(None, PlainExtractor(method)) as cache:  # nothing to reuse: the weights just changed
-            metrics = run_hpatches(cache, bench, Path(root)).metrics
-        for t in conf.thresholds:
-            out |= {f"{role}_{m}@{t:g}": round(float(metrics[f"{m}@{t:g}"]), 6) for m in ("mma", "mha")}
+    for role, method in methods.items():
+        out |= _hpatches(PlainExtractor(method), bench, role, conf.thresholds)
+        if reference is not None and role != reference:
+            out |= _hpatches(AgainstReference(methods[reference], method), bench, f"{role}_cross", conf.thresholds)
     return out
 
 
@@ -114,19 +144,22 @@ def matching_summary(
     device: str | torch.device = "cpu",
 ) -> dict[str, float]:
     """Write the photo set into ``out_dir/matching_photos`` and return the teacher's and the student's figures
-    (``teacher_mma@t``, ``teacher_mha@t``, ``student_mma@t``, ``student_mha@t``) for ``summary.json``."""
+    for ``summary.json``: ``teacher_mma@t``, ``teacher_mha@t``, ``student_mma@t``, ``student_mha@t`` (each with its
+    own features) and ``student_cross_mma@t``, ``student_cross_mha@t`` (the student's features matched against the
+    teacher's on each sequence's image 1: does the student still work with what the teacher built?)."""
     root = Path(out_dir) / "matching_photos"
     sequences = write_photo_sequences(root, conf)
     log.info("matching check on %d photo sequences in %s", len(sequences), root)
-    return matching_figures({"teacher": teacher, "student": student}, root, sequences, conf, device)
+    return matching_figures({"teacher": teacher, "student": student}, root, sequences, conf, device, "teacher")
 
 
 def format_matching(summary: Mapping[str, Any], roles: tuple[str, ...] = ("teacher", "student")) -> str:
-    """One line per role with its ``mma@t`` / ``mha@t`` figures of ``summary`` (empty when there are none)."""
+    """One line per role with its ``mma@t`` / ``mha@t`` (and ``cross_*``) figures of ``summary`` ("" if none)."""
     lines = []
     for role in roles:
-        keys = (f"{role}_mma@", f"{role}_mha@")
+        keys = tuple(f"{role}_{m}@" for m in ("mma", "mha", "cross_mma", "cross_mha"))
         figures = {k.removeprefix(f"{role}_"): v for k, v in summary.items() if k.startswith(keys)}
         if figures:
             lines.append(f"  {role:<8}: " + ", ".join(f"{k} {100 * v:.1f}%" for k, v in figures.items()))
-    return ("matching (own descriptors, mutual NN):\n" + "\n".join(lines)) if lines else ""
+    head = "matching (own descriptors, mutual NN; cross: against the teacher's on image 1):\n"
+    return head + "\n".join(lines) if lines else ""

@@ -1,5 +1,8 @@
 # The paper's KL plus w * (student probability mass on the mask), with training masks grown by train_dilate px.
 mass_weight: 20.0
+# linear: w * m; log: w * log(1 + m / mass_floor), whose push on the mask does not fade as m shrinks
+mass_form: linear
+mass_floor: 1.0e-3
 train_dilate: 1
 # Pull the student's dense descriptors towards the teacher's on unmasked pixels (DISK/ALIKED/XFeat; 0 = off).
 descriptor_weight: 0.0

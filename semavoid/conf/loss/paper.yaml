@@ -1,5 +1,7 @@
 # Exactly the paper's loss: KL(masked-renormalised teacher || student), no extra terms.
 mass_weight: 0.0
+mass_form: linear
+mass_floor: 1.0e-3
 train_dilate: 0
 # NaN/inf teacher logits anywhere skip the optimizer step on every process (skip_image: drop just those images).
 nonfinite_teacher: skip_step

@@ -1,6 +1,8 @@
 # The paper's KL plus descriptor preservation: the student's dense descriptors are pulled towards the frozen
 # teacher's (1 - cosine) on unmasked pixels, so a shared-backbone detector (DISK, ALIKED, XFeat) keeps matching.
 mass_weight: 0.0
+mass_form: linear
+mass_floor: 1.0e-3
 train_dilate: 0
 nonfinite_teacher: skip_step
 max_skips_in_a_row: 100

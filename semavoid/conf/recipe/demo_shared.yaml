@@ -1,9 +1,10 @@
 # @package _global_
 # The shared-backbone demo: the shipped tiny_shared teacher (one encoder, a keypoint head, a descriptor head) is
-# self-distilled to avoid `person` on the synthetic scenes while its descriptors keep matching. No downloads; one
-# CPU run trains the student and the naive ablation (descriptor weight 0, every parameter trained) and measures
-# both, and the teacher, on an HPatches-layout set written from scikit-image photos (summary.json: teacher_/
-# student_/naive_ mma@3 and mha@3, naive_on_mask, naive_kept_unmasked). `data.avoid=[car]` switches the class.
+# self-distilled to avoid `person` on the synthetic scenes while its descriptors keep matching: the paper's masked
+# KL plus descriptor preservation (loss=preserve_descriptors: 1 x (1 - cos) to the teacher's dense descriptors off
+# the mask). The same run then trains the naive ablation (descriptor weight 0, every parameter trained) and
+# measures both, and the teacher, on an HPatches-layout set written from scikit-image photos. No downloads; about
+# 10 minutes on 2 CPU cores. `data.avoid=[car]` switches the class; `ablations=null` skips the naive run.
 defaults:
   - override /teacher: demo_shared
   - override /student: copy_of_teacher
@@ -11,17 +12,17 @@ defaults:
 
 task_name: demo_shared
 student:
-  # only the keypoint head trains: the encoder and the descriptor head stay the teacher's bit for bit
-  trainable: detection_head
+  # trainable=detection_head (encoder and descriptors bit-identical) avoids less on this tiny keypoint head
+  trainable: all
 loss:
-  descriptor_weight: 0.0
+  descriptor_weight: 1.0
 optim:
   lr: 1.0e-3
   warmup_steps: 50
   plateau_patience: 10
 trainer:
-  max_steps: 400
-  val_check_interval: 100
+  max_steps: 1000
+  val_check_interval: 250
   limit_val_batches: 4
 callbacks:
   overlays:
