@@ -12,6 +12,10 @@ task_name: pedestrians
 data:
   resize: 256           # frames are written at the crop scale: reading them back costs little
 loss:
+  # w * log(1 + m / 1e-3) on the student's mass m on people: its push does not fade as m shrinks, which keeps the
+  # tail of the curve (k = 256-512) off the people as well as the top-64
+  mass_form: log
+  mass_weight: 0.5
   train_dilate: 2       # background-subtraction edges are a pixel or two off: keep keypoints clear of them
 metrics:
   ks: [16, 32, 64, 128, 256, 512]
@@ -20,8 +24,8 @@ optim:
   warmup_steps: 50
   plateau_patience: 10
 trainer:
-  max_steps: 200
-  val_check_interval: 100
+  max_steps: 300
+  val_check_interval: 50
   limit_val_batches: 4
 callbacks:
   overlays:
