@@ -16,25 +16,10 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from .errors import ConfigError, SemavoidError
-from .schemas import (
-    LossConfig,
-    MatchingCheckConfig,
-    MetricsConfig,
-    OptimConfig,
-    PathsConfig,
-    StudentConfig,
-    SummaryConfig,
-)
+from .schemas import LossConfig, MetricsConfig, OptimConfig, PathsConfig, StudentConfig, SummaryConfig
 from .utils import check_kwargs
 
 __all__ = [
-    "LossConfig",
-    "OptimConfig",
-    "MetricsConfig",
-    "StudentConfig",
-    "SummaryConfig",
-    "MatchingCheckConfig",
-    "PathsConfig",
     "section",
     "check_target_kwargs",
     "instantiate_config",

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from kornia.feature import DenseSIFTDescriptor
 
-from semavoid.config import MatchingCheckConfig, ablation_configs, validate_train_config
+from semavoid.config import ablation_configs, validate_train_config
 from semavoid.data import synthetic_datamodule
 from semavoid.detectors import DenseSIFTDetector, build_detector
 from semavoid.detectors.tiny_shared import sample_descriptor_grid
@@ -21,6 +21,7 @@ from semavoid.distill import DistillationModule
 from semavoid.errors import ConfigError
 from semavoid.eval.matching_check import PHOTOS, matching_figures, skimage_photo, write_photo_sequences
 from semavoid.pipelines.ablations import ablation_figures
+from semavoid.schemas import MatchingCheckConfig
 
 from .conftest import TINY_TRAIN, compose_config, cpu_trainer
 

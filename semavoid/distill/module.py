@@ -9,7 +9,7 @@ import lightning as L
 import torch
 from torch import Tensor
 
-from ..config import TRAINABLE, LossConfig, OptimConfig, loss_problems, section
+from ..config import TRAINABLE, loss_problems, section
 from ..data.augment import BatchAugment
 from ..detectors.base import Detector
 from ..detectors.heads import train_detection_only
@@ -17,6 +17,7 @@ from ..errors import ConfigError, DataError
 from ..losses import descriptor_distillation, mask_probability_mass, masked_kl_per_image, mean_over_valid
 from ..masks.base import dilate_mask
 from ..metrics import MaskedKLMean, compute_on_every_process
+from ..schemas import LossConfig, OptimConfig
 from .host_flag import HostFlag
 from .schedule import WarmupPlateau
 from .student import (

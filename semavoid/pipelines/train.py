@@ -14,7 +14,7 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from ..config import MetricsConfig, StudentConfig, SummaryConfig, instantiate_config, section, validate_train_config
+from ..config import instantiate_config, section, validate_train_config
 from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.registry import detector_spec_without_weights
@@ -25,6 +25,7 @@ from ..errors import ConfigError, DataError, MissingResourceError
 from ..eval.matching_check import format_matching, matching_summary
 from ..eval.summary import format_summary, write_summary
 from ..io.weights import extract_state_dict, read_state_dict, refusal_reason, spec_sidecar
+from ..schemas import MetricsConfig, StudentConfig, SummaryConfig
 from ..utils import ensure_writable
 from .ablations import run_ablations
 
