@@ -16,7 +16,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from .errors import ConfigError, SemavoidError
-from .schemas import LossConfig, MetricsConfig, OptimConfig, PathsConfig, StudentConfig, SummaryConfig
+from .schemas import TRAINABLE, LossConfig, MetricsConfig, OptimConfig, PathsConfig, StudentConfig, SummaryConfig
 from .utils import check_kwargs
 
 __all__ = [
@@ -87,9 +87,6 @@ TOP_LEVEL = {
     "save_teacher",
     "ablations",
 }
-
-
-TRAINABLE = ("all", "detection_head")  # student.trainable
 
 
 def loss_problems(loss: LossConfig) -> list[str]:

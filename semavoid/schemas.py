@@ -17,7 +17,10 @@ __all__ = [
     "SummaryConfig",
     "MatchingCheckConfig",
     "PathsConfig",
+    "TRAINABLE",
 ]
+
+TRAINABLE = ("all", "detection_head")  # the values of StudentConfig.trainable
 
 
 @dataclass

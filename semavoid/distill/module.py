@@ -9,7 +9,7 @@ import lightning as L
 import torch
 from torch import Tensor
 
-from ..config import TRAINABLE, loss_problems, section
+from ..config import loss_problems, section
 from ..data.augment import BatchAugment
 from ..detectors.base import Detector
 from ..detectors.heads import train_detection_only
@@ -17,7 +17,7 @@ from ..errors import ConfigError, DataError
 from ..losses import descriptor_distillation, mask_probability_mass, masked_kl_per_image, mean_over_valid
 from ..masks.base import dilate_mask
 from ..metrics import MaskedKLMean, compute_on_every_process
-from ..schemas import LossConfig, OptimConfig
+from ..schemas import TRAINABLE, LossConfig, OptimConfig
 from .host_flag import HostFlag
 from .schedule import WarmupPlateau
 from .student import (
@@ -45,8 +45,8 @@ class DistillationModule(L.LightningModule):
         teacher: any :class:`~semavoid.detectors.Detector`.
         student: any :class:`~semavoid.detectors.Detector` (same class as the teacher when ``student_init='teacher'``).
         student_init: ``teacher`` (copy the teacher's weights) or ``scratch`` (keep the student's own init).
-        loss: :class:`~semavoid.config.LossConfig` or a mapping.
-        optim: :class:`~semavoid.config.OptimConfig` or a mapping.
+        loss: :class:`~semavoid.schemas.LossConfig` or a mapping.
+        optim: :class:`~semavoid.schemas.OptimConfig` or a mapping.
         save_teacher: keep the teacher's weights in checkpoints.
         augment: optional on-device augmentation of training batches (flips, colour jitter).
         student_spec: the student's detector config, stored in the checkpoint so it can be rebuilt.
@@ -75,7 +75,7 @@ class DistillationModule(L.LightningModule):
         if student_init not in ("teacher", "scratch"):
             raise ConfigError(f"student_init must be 'teacher' or 'scratch', got {student_init!r}")
         if trainable not in TRAINABLE:
-            raise ConfigError(f"trainable must be 'all' or 'detection_head', got {trainable!r}")
+            raise ConfigError(f"trainable must be one of {list(TRAINABLE)}, got {trainable!r}")
         self.loss_cfg = loss if isinstance(loss, LossConfig) else section(loss, LossConfig, "loss")
         self.optim_cfg = optim if isinstance(optim, OptimConfig) else section(optim, OptimConfig, "optim")
         if problems := loss_problems(self.loss_cfg):  # the same check as the CLI's start-up validation
@@ -90,8 +90,7 @@ class DistillationModule(L.LightningModule):
                 "trainable": trainable,
             }
         )
-        self.teacher = teacher.requires_grad_(False).eval()
-        self.student = student
+        self.teacher, self.student = teacher.requires_grad_(False).eval(), student
         check_descriptor_distillation(teacher, student, self.loss_cfg.descriptor_weight)
         if student_init == "teacher":
             init_student_from_teacher(student, teacher)
