@@ -84,6 +84,7 @@ _EXPORTS: dict[str, str] = {
     "to_pixel_centres": ".keypoints",
     # losses
     "descriptor_distillation": ".losses",
+    "logit_preservation": ".losses",
     "mask_probability_mass": ".losses",
     "masked_distillation_kl": ".losses",
     "masked_kl_per_image": ".losses",
@@ -158,7 +159,13 @@ if TYPE_CHECKING:
     from .eval.registry import BenchmarkResult, register_benchmark
     from .features import FeatureMethod, Features, SemanticFilter, build_features, register_features
     from .keypoints import coverage_scores, kept_fraction, on_mask_fraction, select_keypoints, to_pixel_centres
-    from .losses import descriptor_distillation, mask_probability_mass, masked_distillation_kl, masked_kl_per_image
+    from .losses import (
+        descriptor_distillation,
+        logit_preservation,
+        mask_probability_mass,
+        masked_distillation_kl,
+        masked_kl_per_image,
+    )
     from .masks import CocoMaskSource, FolderMaskSource, MaskSource, SegNetMaskSource, SyntheticMaskSource
     from .pipelines import evaluate, train
     from .privacy.synthetic_prw import write_synthetic_prw

@@ -98,6 +98,11 @@ def loss_problems(loss: LossConfig) -> list[str]:
         problems.append(f"loss.mass_form must be linear or log, got {loss.mass_form!r}")
     if loss.nonfinite_teacher not in ("skip_step", "skip_image"):
         problems.append(f"loss.nonfinite_teacher must be skip_step or skip_image, got {loss.nonfinite_teacher!r}")
+    if loss.preserve_weight < 0:
+        problems.append(f"loss.preserve_weight must be >= 0, got {loss.preserve_weight}")
+    keep = loss.preserve_keypoints
+    if keep is not None and (isinstance(keep, bool) or not isinstance(keep, int) or keep < 0):
+        problems.append(f"loss.preserve_keypoints must be null or an integer >= 0, got {keep!r}")
     if loss.descriptor_weight < 0:
         problems.append(f"loss.descriptor_weight must be >= 0, got {loss.descriptor_weight}")
     if loss.descriptor not in ("cosine", "l2"):

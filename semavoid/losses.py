@@ -20,6 +20,7 @@ __all__ = [
     "descriptor_distillation",
     "masked_distillation_kl",
     "masked_kl_per_image",
+    "logit_preservation",
     "mean_over_valid",
     "mask_probability_mass",
 ]
@@ -153,6 +154,33 @@ def mask_probability_mass(student_logits: Tensor, mask: Tensor) -> Tensor:
     s = _flatten_maps(student_logits, "student_logits")
     m = _flatten_mask(mask, s)
     return (torch.softmax(s, dim=1) * m).sum(dim=1).mean()
+
+
+def logit_preservation(teacher_logits: Tensor, student_logits: Tensor, mask: Tensor) -> Tensor:
+    """Mean over images of the variance, over the unmasked pixels, of ``student - teacher`` logits.
+
+    An optional extra term beside the KL (off in the paper's recipes). It is zero when the student's map off the
+    mask is the teacher's up to a constant (the softmax and every keypoint ranking ignore a constant), and, unlike
+    the KL, it weighs every unmasked pixel alike: the KL is dominated by the few strongest peaks and leaves the
+    teacher's weaker, mid-ranked keypoints free to drift while the student learns to leave the mask. Masked pixels
+    get no gradient from it; an image without unmasked pixels contributes 0.
+
+    Args:
+        teacher_logits: ``(B,1,H,W)`` or ``(B,H,W)``; treated as a constant.
+        student_logits: same shape.
+        mask: bool ``(B,H,W)`` or ``(B,1,H,W)``, True = class to avoid.
+
+    Returns:
+        scalar float32.
+    """
+    t = _flatten_maps(teacher_logits, "teacher_logits").detach()
+    s = _flatten_maps(student_logits, "student_logits")
+    keep = (~_flatten_mask(mask, s)).float()
+    n = keep.sum(dim=1).clamp_min(1)
+    d = (s - t) * keep
+    mean = d.sum(dim=1) / n
+    var = (((d - mean[:, None]) * keep) ** 2).sum(dim=1) / n
+    return var.mean()
 
 
 def cell_mask(mask: Tensor, grid: tuple[int, int], stride: int) -> Tensor:

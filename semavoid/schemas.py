@@ -34,6 +34,13 @@ class LossConfig:
             does not fade as m shrinks (it fades only once m is below ``mass_floor``).
         mass_floor: see ``mass_form``.
         train_dilate: pixels by which training masks are grown for the loss only (metrics use exact masks).
+        preserve_weight: weight of the optional term that keeps the student's logits off the (training) mask equal
+            to the teacher's up to a constant (:func:`~semavoid.losses.logit_preservation`); 0 in the paper. The KL
+            weighs pixels by the teacher's probability, so it barely holds the weaker peaks that make up most of a
+            top-64; this term holds them while the mass term pushes the student off the mask.
+        preserve_keypoints: ``N``: the preservation term covers only the 5x5 neighbourhoods of the teacher's
+            top-``N`` keypoints off the mask (the pixels that decide which keypoints come out), so it can hold them
+            tightly without holding the rest of the map; ``null``: every unmasked pixel.
         nonfinite_teacher: ``skip_step``: NaN/inf teacher logits in any image on any process skip the optimizer step
             on every process (as AMP's GradScaler does for non-finite gradients); ``skip_image``: only those images
             leave the loss. Either way they are counted. A step with no usable image anywhere is always skipped.
@@ -52,6 +59,8 @@ class LossConfig:
     mass_form: str = "linear"
     mass_floor: float = 1e-3
     train_dilate: int = 0
+    preserve_weight: float = 0.0
+    preserve_keypoints: int | None = None
     nonfinite_teacher: str = "skip_step"
     max_skips_in_a_row: int = 100
     descriptor_weight: float = 0.0

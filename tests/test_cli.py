@@ -75,6 +75,8 @@ def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
         "+summary.max_batchez=3": "max_batchez",
         "optim.plateau_factor=1": "plateau_factor",
         "metrics.nms=4": "nms must be odd",
+        "loss.preserve_weight=-1": "preserve_weight must be >= 0",
+        "loss.preserve_keypoints=-3": "preserve_keypoints must be null",
     }
     for override, message in bad.items():
         with pytest.raises(ConfigError, match=message):

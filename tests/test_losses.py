@@ -3,7 +3,8 @@ import math
 import pytest
 import torch
 
-from semavoid.losses import mask_probability_mass, masked_distillation_kl, masked_kl_per_image
+from semavoid.distill.objective import keypoint_neighbourhoods
+from semavoid.losses import logit_preservation, mask_probability_mass, masked_distillation_kl, masked_kl_per_image
 
 
 def reference_kl(t: torch.Tensor, s: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -136,3 +137,32 @@ def test_minus_inf_student_logit_on_a_masked_pixel_is_not_nan():
     loss = masked_distillation_kl(t, s, m)
     loss.backward()
     assert torch.isfinite(loss) and loss.item() == pytest.approx(0.0, abs=1e-6) and torch.isfinite(s.grad).all()
+
+
+def test_logit_preservation_ignores_constants_and_masked_pixels():
+    g = torch.Generator().manual_seed(3)
+    t = torch.randn(2, 1, 8, 8, generator=g)
+    m = torch.rand(2, 8, 8, generator=g) > 0.6
+    m[1] = True  # an image without unmasked pixels contributes 0
+    s = (t + 5.0 + torch.where(m[:, None], 7.0 * torch.randn(2, 1, 8, 8, generator=g), 0.0)).requires_grad_()
+    loss = logit_preservation(t, s, m)
+    assert loss.item() == pytest.approx(0.0, abs=1e-10)
+    d = torch.randn(8, 8, generator=g)
+    s2 = t.clone()
+    s2[0, 0] += d
+    # the population variance of the difference over image 0's unmasked pixels, halved by the empty image 1
+    assert logit_preservation(t, s2, m).item() == pytest.approx(d[~m[0]].var(unbiased=False).item() / 2, rel=1e-5)
+    s2.requires_grad_()
+    logit_preservation(t, s2, m).backward()
+    assert torch.all(s2.grad[m[:, None]] == 0) and s2.grad[~m[:, None]].abs().sum() > 0
+
+
+def test_keypoint_neighbourhoods_cover_the_top_keypoints_off_the_mask():
+    t = torch.full((1, 1, 16, 16), -5.0)
+    t[0, 0, 3, 3], t[0, 0, 10, 12], t[0, 0, 12, 4] = 3.0, 2.0, 9.0  # the strongest lies on the mask
+    m = torch.zeros(1, 16, 16, dtype=torch.bool)
+    m[0, 12, 4] = True
+    near = keypoint_neighbourhoods(t, m, 2)
+    expected = torch.zeros(16, 16, dtype=torch.bool)
+    expected[1:6, 1:6] = expected[8:13, 10:15] = True
+    assert torch.equal(near[0], expected)

@@ -77,6 +77,18 @@ def test_plateau_counts_validations_in_lightning(tmp_path, tiny_datamodule):
     assert t.optimizers[0].param_groups[0]["lr"] == pytest.approx(1e-3 / 4)
 
 
+def test_val_loss_is_the_whole_objective_on_the_validation_batches(tmp_path, tiny_datamodule):
+    logged = {}
+    for name, loss in {"kl": {}, "extras": {"mass_weight": 5.0, "preserve_weight": 1.0}}.items():
+        m = DistillationModule(tiny(), tiny(), student_init="scratch", loss=loss)
+        t = trainer(tmp_path / name, max_steps=2)
+        t.fit(m, datamodule=tiny_datamodule)
+        logged[name] = {k: float(v) for k, v in t.callback_metrics.items() if k in ("val/kl", "val/loss")}
+    # the KL alone: the same number; extra terms only add to it
+    assert logged["kl"]["val/loss"] == pytest.approx(logged["kl"]["val/kl"], rel=1e-5)
+    assert logged["extras"]["val/loss"] > logged["extras"]["val/kl"] + 1e-4
+
+
 class NaNFirstImage(Detector):
     """A teacher whose first image of every batch has NaN logits."""
 

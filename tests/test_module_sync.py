@@ -61,9 +61,16 @@ def watched(monkeypatch):
     return build
 
 
-@pytest.mark.parametrize("teacher", [None, NaNFirstImage()], ids=["finite", "nan-teacher"])
-def test_training_step_reads_nothing_on_the_host_and_optimizer_step_once(tmp_path, tiny_datamodule, watched, teacher):
-    module = watched(teacher, loss={"max_skips_in_a_row": 10})
+EXTRA_TERMS = {"mass_weight": 1.0, "mass_form": "log", "preserve_weight": 1.0, "preserve_keypoints": 8}
+
+
+@pytest.mark.parametrize(
+    "teacher,terms", [(None, {}), (NaNFirstImage(), {}), (None, EXTRA_TERMS)], ids=["finite", "nan-teacher", "extras"]
+)
+def test_training_step_reads_nothing_on_the_host_and_optimizer_step_once(
+    tmp_path, tiny_datamodule, watched, teacher, terms
+):
+    module = watched(teacher, loss={"max_skips_in_a_row": 10, **terms})
     cpu_trainer(tmp_path, max_steps=3, limit_val_batches=0).fit(module, datamodule=tiny_datamodule)
     in_step = [r for r in module.reads if r[0] == "training_step"]
     assert in_step == []

@@ -14,7 +14,7 @@ from semavoid.data import SemanticDataModule, synthetic_datamodule
 from semavoid.data.augment import BatchAugment
 from semavoid.detectors import build_detector
 from semavoid.distill import DistillationModule
-from semavoid.losses import mask_probability_mass
+from semavoid.losses import logit_preservation, mask_probability_mass
 
 from .conftest import cpu_trainer
 
@@ -45,15 +45,19 @@ def same_tensors(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool
 # --- the mass term ------------------------------------------------------------------------------------------------
 
 
-def fit_and_measure_mask_mass(tmp_path, loss: dict) -> float:
-    """Seed 0, the same teacher, student (a copy of the teacher) and batches for any ``loss``: 4 steps, then the
-    student's mean probability mass on the validation masks."""
+def fit_student(tmp_path, loss: dict) -> tuple[DistillationModule, SemanticDataModule]:
+    """Seed 0, the same teacher, student (a copy of the teacher) and batches for any ``loss``: 4 steps."""
     L.seed_everything(0)
     teacher, student = build_detector(DEMO_TEACHER), build_detector(DEMO_TEACHER, load_weights=False)
     module = DistillationModule(teacher, student, loss=loss, optim={"warmup_steps": 0, "lr": 1e-2})
     dm = tiny_datamodule()
     cpu_trainer(tmp_path, max_steps=4, limit_val_batches=0).fit(module, datamodule=dm)
-    module.eval()
+    return module.eval(), dm
+
+
+def fit_and_measure_mask_mass(tmp_path, loss: dict) -> float:
+    """:func:`fit_student`, then the student's mean probability mass on the validation masks."""
+    module, dm = fit_student(tmp_path, loss)
     with torch.no_grad():
         masses = [mask_probability_mass(module.student(b["image"]), b["mask"]) for b in dm.val_dataloader()]
     return float(torch.stack(masses).mean())
@@ -69,6 +73,25 @@ def test_the_mass_term_leaves_less_student_probability_on_the_mask_than_the_kl_a
     with_mass = fit_and_measure_mask_mass(tmp_path, {"mass_weight": 20.0, "mass_form": form})
     # measured (seed 0, linear): 0.038 with the term, 0.083 without (the teacher's own mass there: 0.194)
     assert with_mass < 0.7 * kl_only_mask_mass, (with_mass, kl_only_mask_mass)
+
+
+def off_mask_drift(module: DistillationModule, dm: SemanticDataModule) -> float:
+    """Mean over the validation images of the variance of student - teacher logits off the masks."""
+    with torch.no_grad():
+        drift = [
+            logit_preservation(module.teacher(b["image"]), module.student(b["image"]), b["mask"])
+            for b in dm.val_dataloader()
+        ]
+    return float(torch.stack(drift).mean())
+
+
+def test_the_preservation_term_keeps_the_map_off_the_mask_closer_to_the_teachers(tmp_path):
+    drift = {
+        w: off_mask_drift(*fit_student(tmp_path / str(w), {"mass_weight": 20.0, "preserve_weight": w}))
+        for w in (0.0, 10.0)
+    }
+    # measured (seed 0): 2.87 with the term, 5.83 without
+    assert drift[10.0] < 0.7 * drift[0.0], drift
 
 
 # --- on-device augmentation ---------------------------------------------------------------------------------------

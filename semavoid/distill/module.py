@@ -14,11 +14,11 @@ from ..data.augment import BatchAugment
 from ..detectors.base import Detector
 from ..detectors.heads import train_detection_only
 from ..errors import ConfigError, DataError
-from ..losses import descriptor_distillation, mask_probability_mass, masked_kl_per_image, mean_over_valid
-from ..masks.base import dilate_mask
+from ..losses import masked_kl_per_image
 from ..metrics import MaskedKLMean, compute_on_every_process
 from ..schemas import TRAINABLE, LossConfig, OptimConfig
 from .host_flag import HostFlag
+from .objective import distillation_objective, objective_from_maps
 from .schedule import WarmupPlateau
 from .student import (
     check_descriptor_distillation,
@@ -115,6 +115,7 @@ class DistillationModule(L.LightningModule):
         self._skip_window: Tensor | None = None  # any micro-batch since the last optimizer step asked for a skip
         self._skip_flag = HostFlag()
         self.val_kl = MaskedKLMean()  # the validation KL, summed over processes; it drives checkpoints and the LR
+        self.val_loss = MaskedKLMean()  # the training objective on the validation batches (a mean over images)
 
     @property
     def excluded_images(self) -> int:
@@ -152,22 +153,10 @@ class DistillationModule(L.LightningModule):
         return batch
 
     def _loss(self, batch: dict) -> tuple[Tensor, dict[str, Tensor]]:
-        images, mask = batch["image"], batch["mask"]
-        c = self.loss_cfg
-        train_mask = dilate_mask(mask, c.train_dilate)
-        t, s, t_desc, s_desc = teacher_and_student_maps(self.teacher, self.student, images, c.descriptor_weight > 0)
-        res = masked_kl_per_image(t, s, train_mask)
-        kl = mean_over_valid(res)
-        loss = kl
-        if c.descriptor_weight > 0:
-            stride = descriptor_stride(self.student, images.shape[-2:], s_desc)
-            loss = loss + c.descriptor_weight * descriptor_distillation(
-                s_desc, t_desc, train_mask, c.descriptor, stride=stride, samples=c.descriptor_samples
-            )
-        if c.mass_weight > 0:
-            mass = mask_probability_mass(s, train_mask)
-            loss = loss + c.mass_weight * (mass if c.mass_form == "linear" else torch.log1p(mass / c.mass_floor))
-        return loss, {"kl": kl.detach(), "valid": res.valid, "nonfinite": res.nonfinite, "teacher": t, "student": s}
+        o = distillation_objective(self.loss_cfg, self.teacher, self.student, batch["image"], batch["mask"])
+        res = o.per_image
+        parts = {"kl": o.kl, "valid": res.valid, "nonfinite": res.nonfinite, "teacher": o.teacher, "student": o.student}
+        return o.loss, parts
 
     def on_fit_start(self) -> None:
         # a private copy on the device: ddp_spawn hands the module's CPU tensors to its workers in shared memory
@@ -240,9 +229,13 @@ class DistillationModule(L.LightningModule):
 
     def validation_step(self, batch: dict, batch_idx: int) -> dict[str, Tensor]:
         images, mask = batch["image"], batch["mask"]
+        c = self.loss_cfg
         t, s, t_desc, s_desc = teacher_and_student_maps(
             self.teacher, self.student, images, self.val_desc_cos is not None
         )
+        stride = descriptor_stride(self.student, images.shape[-2:], s_desc) if c.descriptor_weight > 0 else 1
+        objective = objective_from_maps(c, t, s, mask, t_desc, s_desc, stride).loss.detach()
+        self.val_loss.update(objective.expand(len(images)), torch.ones(len(images), dtype=torch.bool, device=t.device))
         if self.val_desc_cos is not None:
             cos, valid = keypoint_cosines(
                 self.teacher, self.student, t, t_desc, s_desc, mask, self.desc_k, self.desc_nms
@@ -254,12 +247,14 @@ class DistillationModule(L.LightningModule):
 
     def on_validation_epoch_start(self) -> None:
         self.val_kl.reset()
+        self.val_loss.reset()
         if self.val_desc_cos is not None:
             self.val_desc_cos.reset()
 
     def on_validation_epoch_end(self) -> None:
         val_kl = compute_on_every_process(self.val_kl)  # summed over processes: every one gets here
         self.log("val/kl", val_kl.float(), prog_bar=True)  # float32, as a logged Python float would be
+        self.log("val/loss", compute_on_every_process(self.val_loss).float())  # the whole objective
         if self.val_desc_cos is not None:
             self.log("val/desc_cos", compute_on_every_process(self.val_desc_cos).float())
         if self.trainer.sanity_checking:

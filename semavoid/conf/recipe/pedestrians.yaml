@@ -15,18 +15,25 @@ loss:
   # w * log(1 + m / 1e-3) on the student's mass m on people: its push does not fade as m shrinks, which keeps the
   # tail of the curve (k = 256-512) off the people as well as the top-64
   mass_form: log
-  mass_weight: 0.5
-  train_dilate: 2       # background-subtraction edges are a pixel or two off: keep keypoints clear of them
+  mass_weight: 2.0
+  # hold the teacher's logits around its top-256 keypoints off the people: the KL alone lets the weaker of them
+  # drift while the mass term reshapes the network
+  preserve_weight: 10.0
+  preserve_keypoints: 256
+  train_dilate: 1       # background-subtraction edges are a pixel off: keep keypoints clear of them
 metrics:
   ks: [16, 32, 64, 128, 256, 512]
 optim:
   lr: 1.0e-3
   warmup_steps: 50
   plateau_patience: 10
+  decay_steps: 400      # cosine to 0 at the last step: the student settles instead of ending on a noisy step
 trainer:
-  max_steps: 300
+  max_steps: 400
   val_check_interval: 50
   limit_val_batches: 4
 callbacks:
+  checkpoint:
+    monitor: val/loss   # the whole objective: val/kl alone rises as the student leaves the people
   overlays:
     every_n_validations: 2
