@@ -11,7 +11,7 @@ from semavoid.config import validate_train_config
 from semavoid.data import synthetic_datamodule
 from semavoid.detectors import build_detector
 from semavoid.distill import DistillationModule
-from semavoid.distill import module as distill_module
+from semavoid.distill import objective as distill_objective
 from semavoid.errors import ConfigError
 from semavoid.losses import descriptor_distillation
 
@@ -157,7 +157,7 @@ def test_module_draws_descriptor_samples_unmasked_cells_without_a_host_read(data
         watched.register_hook(grads.append)
         return descriptor_distillation(watched, *args, **kwargs)
 
-    monkeypatch.setattr(distill_module, "descriptor_distillation", recorded)
+    monkeypatch.setattr(distill_objective, "descriptor_distillation", recorded)
     with pytest.MonkeyPatch.context() as mp:
         reads = watch_reads(mp)
         step = m.training_step(batch, 0)
