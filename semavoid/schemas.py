@@ -40,7 +40,7 @@ class LossConfig:
             top-64; this term holds them while the mass term pushes the student off the mask.
         preserve_keypoints: ``N``: the preservation term covers only the 5x5 neighbourhoods of the teacher's
             top-``N`` keypoints off the mask (the pixels that decide which keypoints come out), so it can hold them
-            tightly without holding the rest of the map; ``null``: every unmasked pixel.
+            tightly without holding the rest of the map; ``null`` or 0: every unmasked pixel.
         nonfinite_teacher: ``skip_step``: NaN/inf teacher logits in any image on any process skip the optimizer step
             on every process (as AMP's GradScaler does for non-finite gradients); ``skip_image``: only those images
             leave the loss. Either way they are counted. A step with no usable image anywhere is always skipped.

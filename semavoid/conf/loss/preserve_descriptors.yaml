@@ -6,7 +6,7 @@ mass_floor: 1.0e-3
 train_dilate: 0
 # w * variance of (student - teacher) logits over the unmasked pixels: the map off the mask stays the teacher's
 preserve_weight: 0.0
-# N: the term covers only the 5x5 neighbourhoods of the teacher's top-N keypoints off the mask; null: every pixel
+# N: the term covers only the 5x5 neighbourhoods of the teacher's top-N keypoints off the mask; null/0: every pixel
 preserve_keypoints: null
 nonfinite_teacher: skip_step
 max_skips_in_a_row: 100
