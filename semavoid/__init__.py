@@ -85,6 +85,7 @@ _EXPORTS: dict[str, str] = {
     # losses
     "descriptor_distillation": ".losses",
     "logit_preservation": ".losses",
+    "peak_prominence_hinge": ".distill.peaks",
     "mask_probability_mass": ".losses",
     "masked_distillation_kl": ".losses",
     "masked_kl_per_image": ".losses",
@@ -151,6 +152,7 @@ if TYPE_CHECKING:
         train_detection_only,
     )
     from .distill import DistillationModule, WarmupPlateau
+    from .distill.peaks import peak_prominence_hinge
     from .errors import ConfigError, DataError, MissingResourceError, SemavoidError
     from .eval import evaluate_avoidance
     from .eval.make_hpatches import write_homography_sequences

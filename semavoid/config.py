@@ -103,6 +103,13 @@ def loss_problems(loss: LossConfig) -> list[str]:
     keep = loss.preserve_keypoints
     if keep is not None and (isinstance(keep, bool) or not isinstance(keep, int) or keep < 0):
         problems.append(f"loss.preserve_keypoints must be null or an integer >= 0, got {keep!r}")
+    peaks = loss.peak_keypoints
+    if loss.peak_weight < 0 or loss.peak_margin < 0:
+        problems.append(
+            f"loss.peak_weight and loss.peak_margin must be >= 0, got {loss.peak_weight} and {loss.peak_margin}"
+        )
+    if isinstance(peaks, bool) or not isinstance(peaks, int) or peaks < 1:
+        problems.append(f"loss.peak_keypoints must be an integer >= 1, got {peaks!r}")
     if loss.descriptor_weight < 0:
         problems.append(f"loss.descriptor_weight must be >= 0, got {loss.descriptor_weight}")
     if loss.descriptor not in ("cosine", "l2"):

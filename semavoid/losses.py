@@ -175,11 +175,11 @@ def logit_preservation(teacher_logits: Tensor, student_logits: Tensor, mask: Ten
     """
     t = _flatten_maps(teacher_logits, "teacher_logits").detach()
     s = _flatten_maps(student_logits, "student_logits")
-    keep = (~_flatten_mask(mask, s)).float()
+    keep = ~_flatten_mask(mask, s)
     n = keep.sum(dim=1).clamp_min(1)
-    d = (s - t) * keep
+    d = torch.where(keep, s - t, 0.0)  # where, not a product: masked pixels may hold NaN or inf
     mean = d.sum(dim=1) / n
-    var = (((d - mean[:, None]) * keep) ** 2).sum(dim=1) / n
+    var = torch.where(keep, d - mean[:, None], 0.0).square().sum(dim=1) / n
     return var.mean()
 
 

@@ -41,6 +41,13 @@ class LossConfig:
         preserve_keypoints: ``N``: the preservation term covers only the 5x5 neighbourhoods of the teacher's
             top-``N`` keypoints off the mask (the pixels that decide which keypoints come out), so it can hold them
             tightly without holding the rest of the map; ``null`` or 0: every unmasked pixel.
+        peak_weight: weight of the optional hinge that keeps each of the teacher's top-``peak_keypoints``
+            keypoints off the mask the strict maximum of its 5x5 window in the student's map, by ``peak_margin``
+            logits (:func:`~semavoid.distill.peaks.peak_prominence_hinge`); 0 in the paper. A weak keypoint beside a
+            stronger one is lost when the student's map tilts by a fraction of a logit; this term holds where the
+            peaks are, not the values of the map.
+        peak_keypoints: how many of the teacher's keypoints the peak term holds (>= 1).
+        peak_margin: logits by which each held keypoint should top its window (>= 0).
         nonfinite_teacher: ``skip_step``: NaN/inf teacher logits in any image on any process skip the optimizer step
             on every process (as AMP's GradScaler does for non-finite gradients); ``skip_image``: only those images
             leave the loss. Either way they are counted. A step with no usable image anywhere is always skipped.
@@ -61,6 +68,9 @@ class LossConfig:
     train_dilate: int = 0
     preserve_weight: float = 0.0
     preserve_keypoints: int | None = None
+    peak_weight: float = 0.0
+    peak_keypoints: int = 128
+    peak_margin: float = 0.25
     nonfinite_teacher: str = "skip_step"
     max_skips_in_a_row: int = 100
     descriptor_weight: float = 0.0

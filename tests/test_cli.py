@@ -77,6 +77,8 @@ def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
         "metrics.nms=4": "nms must be odd",
         "loss.preserve_weight=-1": "preserve_weight must be >= 0",
         "loss.preserve_keypoints=-3": "preserve_keypoints must be null",
+        "loss.peak_keypoints=0": "peak_keypoints must be an integer >= 1",
+        "loss.peak_margin=-0.5": "peak_margin must be >= 0",
     }
     for override, message in bad.items():
         with pytest.raises(ConfigError, match=message):

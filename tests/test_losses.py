@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from semavoid.distill.objective import keypoint_neighbourhoods
+from semavoid.distill.peaks import keypoint_neighbourhoods, teacher_keypoints
 from semavoid.losses import logit_preservation, mask_probability_mass, masked_distillation_kl, masked_kl_per_image
 
 
@@ -162,7 +162,7 @@ def test_keypoint_neighbourhoods_cover_the_top_keypoints_off_the_mask():
     t[0, 0, 3, 3], t[0, 0, 10, 12], t[0, 0, 12, 4] = 3.0, 2.0, 9.0  # the strongest lies on the mask
     m = torch.zeros(1, 16, 16, dtype=torch.bool)
     m[0, 12, 4] = True
-    near = keypoint_neighbourhoods(t, m, 2)
+    near = keypoint_neighbourhoods(*teacher_keypoints(t, m, 2), (16, 16))
     expected = torch.zeros(16, 16, dtype=torch.bool)
     expected[1:6, 1:6] = expected[8:13, 10:15] = True
     assert torch.equal(near[0], expected)

@@ -61,7 +61,8 @@ def watched(monkeypatch):
     return build
 
 
-EXTRA_TERMS = {"mass_weight": 1.0, "mass_form": "log", "preserve_weight": 1.0, "preserve_keypoints": 8}
+EXTRA_TERMS = {"mass_weight": 1.0, "mass_form": "log", "preserve_weight": 1.0, "preserve_keypoints": 8,
+               "peak_weight": 1.0, "peak_keypoints": 4}  # fmt: skip
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,7 @@
-"""What a training run guarantees: the mass term lowers the mask's mass, augmentation happens on the device for
-training batches only, ``save_teacher`` decides whether checkpoints hold the teacher, a DDP run resumes exactly,
-``student.pt`` is the best checkpoint's student, and a damaged ``last.ckpt`` names the checkpoint to resume from."""
+"""What a training run guarantees: the mass term lowers the mask's mass, the preservation and peak terms hold the
+teacher's map and keypoints off it, augmentation happens on the device for training batches only, ``save_teacher``
+decides whether checkpoints hold the teacher, a DDP run resumes exactly, ``student.pt`` is the best checkpoint's
+student, and a damaged ``last.ckpt`` names the checkpoint to resume from."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from semavoid.data import SemanticDataModule, synthetic_datamodule
 from semavoid.data.augment import BatchAugment
 from semavoid.detectors import build_detector
 from semavoid.distill import DistillationModule
+from semavoid.keypoints import kept_fraction, select_keypoints
 from semavoid.losses import logit_preservation, mask_probability_mass
 
 from .conftest import cpu_trainer
@@ -92,6 +94,28 @@ def test_the_preservation_term_keeps_the_map_off_the_mask_closer_to_the_teachers
     }
     # measured (seed 0): 2.87 with the term, 5.83 without
     assert drift[10.0] < 0.7 * drift[0.0], drift
+
+
+def kept_top16(module: DistillationModule, dm: SemanticDataModule) -> float:
+    """Mean over the validation images of the share of the teacher's top-16 off the masks the student keeps."""
+    with torch.no_grad():
+        kept = []
+        for b in dm.val_dataloader():
+            t, s = (
+                select_keypoints(module.teacher(b["image"]), 16, nms=5),
+                select_keypoints(module.student(b["image"]), 16, nms=5),
+            )
+            kept.append(kept_fraction(*t, *s, b["mask"]).nanmean())
+    return float(torch.stack(kept).mean())
+
+
+def test_the_peak_term_keeps_more_of_the_teachers_keypoints_where_they_were(tmp_path):
+    kept = {
+        w: kept_top16(*fit_student(tmp_path / str(w), {"mass_weight": 20.0, "peak_weight": w, "peak_keypoints": 16}))
+        for w in (0.0, 10.0)
+    }
+    # measured (seed 0): 0.59 with the term, 0.35 without
+    assert kept[10.0] > kept[0.0] + 0.15, kept
 
 
 # --- on-device augmentation ---------------------------------------------------------------------------------------

@@ -166,10 +166,11 @@ def test_pedestrians_recipe_trains_on_a_video(video, tmp_path):
     dm = instantiate_config(cfg.data)
     teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
     student = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
-    # the recipe's objective (mass and preservation terms) and schedule
+    # the recipe's objective (mass, preservation and peak terms) and schedule
     loss, optim = (OmegaConf.to_container(cfg[k], resolve=True) for k in ("loss", "optim"))
     module = DistillationModule(teacher, student, loss=loss, optim=optim)
     assert module.loss_cfg.preserve_keypoints == 256 and module.loss_cfg.mass_form == "log"
+    assert module.loss_cfg.peak_weight > 0 and module.loss_cfg.peak_keypoints == 128
     trainer = cpu_trainer(tmp_path, max_steps=2)
     trainer.fit(module, datamodule=dm)
     assert trainer.global_step == 2

@@ -1,15 +1,13 @@
-"""The training objective: the paper's masked KL plus the optional descriptor, preservation and mass terms."""
+"""The training objective: the paper's masked KL plus the optional descriptor, preservation, peak and mass terms."""
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 from ..detectors.base import Detector
-from ..keypoints import select_keypoints
 from ..losses import (
     MaskedKL,
     descriptor_distillation,
@@ -20,9 +18,10 @@ from ..losses import (
 )
 from ..masks.base import dilate_mask
 from ..schemas import LossConfig
+from .peaks import keypoint_neighbourhoods, peak_prominence_hinge, teacher_keypoints
 from .student import descriptor_stride, teacher_and_student_maps
 
-__all__ = ["Objective", "distillation_objective", "keypoint_neighbourhoods", "objective_from_maps"]
+__all__ = ["Objective", "distillation_objective", "objective_from_maps"]
 
 
 class Objective(NamedTuple):
@@ -41,26 +40,6 @@ class Objective(NamedTuple):
     per_image: MaskedKL
     teacher: Tensor
     student: Tensor
-
-
-def keypoint_neighbourhoods(logits: Tensor, mask: Tensor, k: int, window: int = 5) -> Tensor:
-    """The ``window`` x ``window`` pixels around each of the top-``k`` keypoints (5x5 NMS) off ``mask``.
-
-    Args:
-        logits: ``(B,1,H,W)`` dense map.
-        mask: bool ``(B,H,W)``; no keypoint is taken on it.
-        k: keypoints per image.
-        window: odd side of the neighbourhood.
-
-    Returns:
-        bool ``(B,H,W)``.
-    """
-    b, _, h, w = logits.shape
-    kps, scores = select_keypoints(logits, k, nms=5, exclude=mask)
-    index = kps[..., 1].round().long() * w + kps[..., 0].round().long()
-    hits = torch.zeros(b, h * w, device=logits.device)
-    hits.scatter_(1, index, (scores > float("-inf")).float())
-    return F.max_pool2d(hits.view(b, 1, h, w), window, 1, window // 2)[:, 0] > 0
 
 
 def distillation_objective(
@@ -94,12 +73,29 @@ def objective_from_maps(
         loss = loss + cfg.descriptor_weight * descriptor_distillation(
             s_desc, t_desc, train_mask, cfg.descriptor, stride=stride, samples=cfg.descriptor_samples
         )
-    if cfg.preserve_weight > 0:
-        held = train_mask
-        if cfg.preserve_keypoints:
-            held = held | ~keypoint_neighbourhoods(t.detach(), train_mask, cfg.preserve_keypoints)
-        loss = loss + cfg.preserve_weight * logit_preservation(t, s, held)
+    loss = loss + _keypoint_terms(cfg, t, s, train_mask, res.valid)
     if cfg.mass_weight > 0:
         mass = mask_probability_mass(s, train_mask)
         loss = loss + cfg.mass_weight * (mass if cfg.mass_form == "linear" else torch.log1p(mass / cfg.mass_floor))
     return Objective(loss=loss, kl=kl.detach(), per_image=res, teacher=t, student=s)
+
+
+def _keypoint_terms(cfg: LossConfig, t: Tensor, s: Tensor, train_mask: Tensor, valid: Tensor) -> Tensor:
+    """The preservation and peak terms; images whose KL is not valid (a non-finite teacher) take no part."""
+    loss = s.new_zeros(())
+    n_preserve = (cfg.preserve_keypoints or 0) if cfg.preserve_weight > 0 else 0
+    n_peak = cfg.peak_keypoints if cfg.peak_weight > 0 else 0
+    if n_preserve or n_peak:  # one selection serves both terms: the top-n of a top-k are its first n
+        k = max(n_preserve, n_peak)
+        kps, ok = teacher_keypoints(torch.nan_to_num(t.detach()), train_mask, k)
+        ok = ok & valid[:, None]
+    if cfg.preserve_weight > 0:
+        held = train_mask | ~valid[:, None, None]
+        if n_preserve:
+            near = keypoint_neighbourhoods(kps[:, :n_preserve], ok[:, :n_preserve], tuple(t.shape[-2:]))
+            held = held | ~near
+        loss = loss + cfg.preserve_weight * logit_preservation(t, s, held)
+    if cfg.peak_weight > 0:
+        hinge = peak_prominence_hinge(s, kps[:, :n_peak], ok[:, :n_peak], cfg.peak_margin)
+        loss = loss + cfg.peak_weight * hinge
+    return loss

@@ -8,6 +8,10 @@ train_dilate: 1
 preserve_weight: 0.0
 # N: the term covers only the 5x5 neighbourhoods of the teacher's top-N keypoints off the mask; null/0: every pixel
 preserve_keypoints: null
+# w * hinge keeping each of the teacher's top-N keypoints off the mask the maximum of its 5x5 window, by a margin
+peak_weight: 0.0
+peak_keypoints: 128
+peak_margin: 0.25
 # Pull the student's dense descriptors towards the teacher's on unmasked pixels (DISK/ALIKED/XFeat; 0 = off).
 descriptor_weight: 0.0
 descriptor: cosine

@@ -7,6 +7,10 @@ train_dilate: 0
 preserve_weight: 0.0
 # N: the term covers only the 5x5 neighbourhoods of the teacher's top-N keypoints off the mask; null/0: every pixel
 preserve_keypoints: null
+# w * hinge keeping each of the teacher's top-N keypoints off the mask the maximum of its 5x5 window, by a margin
+peak_weight: 0.0
+peak_keypoints: 128
+peak_margin: 0.25
 # NaN/inf teacher logits anywhere skip the optimizer step on every process (skip_image: drop just those images).
 nonfinite_teacher: skip_step
 max_skips_in_a_row: 100

@@ -20,6 +20,11 @@ loss:
   # drift while the mass term reshapes the network
   preserve_weight: 10.0
   preserve_keypoints: 256
+  # keep each of the teacher's top-128 keypoints off the people the maximum of its 5x5 window by 0.25 logits: the
+  # weaker ones sit beside a stronger peak, and a tilt of a fraction of a logit moves them onto its shoulder
+  peak_weight: 2.0
+  peak_keypoints: 128
+  peak_margin: 0.25
   train_dilate: 1       # background-subtraction edges are a pixel off: keep keypoints clear of them
 metrics:
   ks: [16, 32, 64, 128, 256, 512]
