@@ -41,8 +41,8 @@ def test_a_neighbour_outside_the_window_does_not_count():
 
 
 def test_corner_keypoints_and_invalid_ones():
-    s = torch.zeros(2, 1, 8, 8)
-    s[0, 0, 0, 0] = 1.0  # a corner keypoint: the window is clipped at the border, not padded with zeros
+    s = torch.full((2, 1, 8, 8), -3.0)
+    s[0, 0, 0, 0] = -1.0  # a corner keypoint: the window is clipped at the border (zero padding would outshine it)
     kps = torch.tensor([[[0, 0], [4, 4]], [[3, 3], [3, 3]]])
     ok = torch.tensor([[True, False], [False, False]])
     assert peak_prominence_hinge(s, kps, ok, margin=0.5).item() == 0.0
