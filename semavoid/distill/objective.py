@@ -81,7 +81,8 @@ def objective_from_maps(
 
 
 def _keypoint_terms(cfg: LossConfig, t: Tensor, s: Tensor, train_mask: Tensor, valid: Tensor) -> Tensor:
-    """The preservation and peak terms; images whose KL is not valid (a non-finite teacher) take no part."""
+    """The preservation and peak terms; images the KL leaves out (non-finite teacher logits, all mass masked) take
+    no part."""
     loss = s.new_zeros(())
     n_preserve = (cfg.preserve_keypoints or 0) if cfg.preserve_weight > 0 else 0
     n_peak = cfg.peak_keypoints if cfg.peak_weight > 0 else 0
