@@ -22,7 +22,6 @@ from .objective import distillation_objective, objective_from_maps
 from .schedule import WarmupPlateau
 from .student import (
     check_descriptor_distillation,
-    descriptor_stride,
     has_own_descriptors,
     init_student_from_teacher,
     keypoint_cosines,
@@ -229,12 +228,10 @@ class DistillationModule(L.LightningModule):
 
     def validation_step(self, batch: dict, batch_idx: int) -> dict[str, Tensor]:
         images, mask = batch["image"], batch["mask"]
-        c = self.loss_cfg
         t, s, t_desc, s_desc = teacher_and_student_maps(
             self.teacher, self.student, images, self.val_desc_cos is not None
         )
-        stride = descriptor_stride(self.student, images.shape[-2:], s_desc) if c.descriptor_weight > 0 else 1
-        objective = objective_from_maps(c, t, s, mask, t_desc, s_desc, stride).loss.detach()
+        objective = objective_from_maps(self.loss_cfg, t, s, mask, t_desc, s_desc, self.student).loss.detach()
         self.val_loss.update(objective.expand(len(images)), torch.ones(len(images), dtype=torch.bool, device=t.device))
         if self.val_desc_cos is not None:
             cos, valid = keypoint_cosines(

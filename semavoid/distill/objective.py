@@ -50,8 +50,7 @@ def distillation_objective(
     The masks are grown by ``cfg.train_dilate`` for every term. Terms whose weight is 0 are not computed.
     """
     t, s, t_desc, s_desc = teacher_and_student_maps(teacher, student, images, cfg.descriptor_weight > 0)
-    stride = descriptor_stride(student, images.shape[-2:], s_desc) if cfg.descriptor_weight > 0 else 1
-    return objective_from_maps(cfg, t, s, mask, t_desc, s_desc, stride)
+    return objective_from_maps(cfg, t, s, mask, t_desc, s_desc, student)
 
 
 def objective_from_maps(
@@ -61,15 +60,17 @@ def objective_from_maps(
     mask: Tensor,
     t_desc: Tensor | None = None,
     s_desc: Tensor | None = None,
-    stride: int = 1,
+    student: Detector | None = None,
 ) -> Objective:
-    """:func:`distillation_objective` from the teacher's and student's logits ``(B,1,H,W)`` (and dense descriptors
-    on a grid of ``stride`` pixels when ``cfg.descriptor_weight > 0``)."""
+    """:func:`distillation_objective` from the teacher's and student's logits ``(B,1,H,W)``; when
+    ``cfg.descriptor_weight > 0`` also from their dense descriptors and the ``student`` that made them (its
+    descriptor grid's stride)."""
     train_mask = dilate_mask(mask, cfg.train_dilate)
     res = masked_kl_per_image(t, s, train_mask)
     kl = mean_over_valid(res)
     loss = kl
     if cfg.descriptor_weight > 0:
+        stride = descriptor_stride(student, tuple(t.shape[-2:]), s_desc)
         loss = loss + cfg.descriptor_weight * descriptor_distillation(
             s_desc, t_desc, train_mask, cfg.descriptor, stride=stride, samples=cfg.descriptor_samples
         )
