@@ -151,13 +151,24 @@ def test_bf16_autocast_on_cpu_trains_with_finite_loss(tmp_path, tiny_datamodule)
 
 def test_tensorboard_logger_receives_overlays(tmp_path, tiny_datamodule):
     pytest.importorskip("tensorboard")
+    import cv2
     from lightning.pytorch.loggers import TensorBoardLogger
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     m = DistillationModule(tiny(), tiny())
     cb = KeypointOverlays(k=8, nms=3, every_n_validations=1)
     t = trainer(tmp_path, max_steps=2, logger=TensorBoardLogger(str(tmp_path), name="tb"), callbacks=[cb])
     t.fit(m, datamodule=tiny_datamodule)
-    assert list((tmp_path / "tb").rglob("events.out.tfevents.*")) and cb.last_path.is_file()
+    events = list((tmp_path / "tb").rglob("events.out.tfevents.*"))
+    assert len(events) == 1 and cb.last_path.is_file()
+    # the event file holds the overlay as an image summary at the step of the PNG, with the PNG's size
+    acc = EventAccumulator(str(events[0]), size_guidance={"images": 0})
+    acc.Reload()
+    assert "val/overlays" in acc.Tags()["images"]
+    image = acc.Images("val/overlays")[-1]
+    png = cv2.imread(str(cb.last_path))
+    assert (image.height, image.width) == png.shape[:2] and image.step == t.global_step
+    assert cb.last_path.name == f"step_{image.step:07d}.png"
 
 
 def test_skipped_steps_under_a_grad_scaler_neither_unscale_nor_step(tmp_path, tiny_datamodule):
