@@ -9,10 +9,12 @@ from pathlib import Path
 
 import pytest
 from hydra.utils import instantiate
+from lightning.pytorch import Callback
+from lightning.pytorch.loggers import Logger
 from omegaconf import OmegaConf
 
 from semavoid.config import validate_train_config
-from semavoid.detectors import build_detector
+from semavoid.detectors import Detector, build_detector
 from semavoid.detectors.registry import detector_spec_without_weights
 from semavoid.errors import ConfigError
 
@@ -32,17 +34,34 @@ def test_recipes_folder_is_the_packaged_recipe_group():
     assert "demo" in RECIPES
 
 
+def _leaves(tree: dict, prefix: str = ""):
+    for key, value in tree.items():
+        if isinstance(value, dict) and value:
+            yield from _leaves(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
 @pytest.mark.parametrize("recipe", RECIPES)
 def test_every_recipe_composes_and_validates(recipe, tmp_path):
     cfg = compose_config([f"+recipe={recipe}"], str(tmp_path))
     validate_train_config(cfg)
     OmegaConf.to_container(cfg, resolve=True)
+    # every value the recipe file sets is in the composed config (not overridden by a default composed after it)
+    own = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / f"{recipe}.yaml"), resolve=False)
+    own.pop("defaults", None)
+    composed = OmegaConf.to_container(cfg, resolve=False)
+    for key, value in _leaves(own):
+        node = composed
+        for part in key.split("."):
+            node = node[part]
+        assert node == value, f"{recipe}: {key} is {node!r}, the recipe says {value!r}"
     # callbacks, logger and both detectors (without downloading weights) build from what the recipe says
-    for node in cfg.callbacks.values():
-        instantiate(node)
-    instantiate(cfg.logger)
-    build_detector(detector_spec_without_weights(OmegaConf.to_container(cfg.teacher, resolve=True)))
-    build_detector(OmegaConf.to_container(cfg.student.detector, resolve=True), load_weights=False)
+    assert all(isinstance(instantiate(node), Callback) for node in cfg.callbacks.values())
+    assert isinstance(instantiate(cfg.logger), Logger)
+    teacher = build_detector(detector_spec_without_weights(OmegaConf.to_container(cfg.teacher, resolve=True)))
+    student = build_detector(OmegaConf.to_container(cfg.student.detector, resolve=True), load_weights=False)
+    assert isinstance(teacher, Detector) and isinstance(student, Detector)
 
 
 def test_slurm_launcher_config_composes_without_submitting(tmp_path):
