@@ -16,7 +16,7 @@ from .conftest import cpu_trainer
 from .test_module import NaNFirstImage
 
 READS = ("__bool__", "__int__", "__float__", "__index__", "item", "tolist", "cpu", "numpy")
-MODULE = str(Path(__file__).resolve().parents[1] / "semavoid" / "distill")  # the module and its HostFlag
+MODULE = str(Path(__file__).resolve().parents[1] / "semavoid" / "distill")  # the module and its DeferredFlag
 
 
 class Watched(DistillationModule):

@@ -206,9 +206,9 @@ def test_attack_with_the_perceptual_term_trains_and_keeps_vgg_out_of_its_checkpo
 def _counting(monkeypatch):
     """Count the attacks the benchmark trains (reuse from a checkpoint happens inside, so every call is counted)."""
     import semavoid.privacy.benchmark as benchmark
-    from semavoid.privacy import fixed
+    from semavoid.privacy import fixed_attacker
 
-    fixed.reset()
+    fixed_attacker.reset()
     calls = []
     real = benchmark.train_attack
     monkeypatch.setattr(benchmark, "train_attack", lambda *a: calls.append(a[2]) or real(*a))

@@ -10,7 +10,7 @@ import pytest
 from semavoid.cli.evaluate import evaluate
 from semavoid.errors import ConfigError
 from semavoid.eval.registry import benchmark_config, get_benchmark
-from semavoid.privacy.benchmark import PrivacyConfig
+from semavoid.privacy.config import PrivacyConfig
 from semavoid.privacy.report import write_report
 from semavoid.privacy.sparse import HKT, LKT, budget
 
@@ -70,9 +70,9 @@ def _metrics(conf: PrivacyConfig) -> dict[str, float]:
 @pytest.mark.slow  # one tiny compare run: about 15 s on 2 CPU cores
 def test_one_fixed_attacker_serves_every_budget(tmp_path, monkeypatch):
     import semavoid.privacy.benchmark as benchmark
-    from semavoid.privacy import fixed
+    from semavoid.privacy import fixed_attacker
 
-    fixed.reset()
+    fixed_attacker.reset()
     calls = []
     real = benchmark.train_attack
     monkeypatch.setattr(benchmark, "train_attack", lambda *a: calls.append(a) or real(*a))

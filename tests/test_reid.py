@@ -11,9 +11,10 @@ from skimage import data as skdata
 from semavoid.cli.evaluate import evaluate
 from semavoid.errors import ConfigError, DataError, MissingResourceError
 from semavoid.io.images import square_box
+from semavoid.privacy.config import ReidConfig
 from semavoid.privacy.prw import camera_of, read_prw
-from semavoid.privacy.reid import ColorHistogram, ReidEmbedder, crop_box, rank_accuracy
-from semavoid.privacy.reid_probe import ReidConfig, ReidProbe, prw_split
+from semavoid.privacy.reid_probe import ReidProbe, prw_split
+from semavoid.privacy.reid_ranking import ColorHistogram, ReidEmbedder, crop_box, rank_accuracy
 
 from .conftest import compose_eval, has_extra
 from .eval_fixtures import write_prw

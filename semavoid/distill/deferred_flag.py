@@ -1,14 +1,15 @@
-"""A device flag the host reads once per optimizer step, without stalling a GPU's queued work."""
+"""A device flag whose host read is deferred: copied without blocking when staged, read once per optimizer step,
+so reading it does not stall a GPU's queued work."""
 
 from __future__ import annotations
 
 import torch
 from torch import Tensor
 
-__all__ = ["HostFlag"]
+__all__ = ["DeferredFlag"]
 
 
-class HostFlag:
+class DeferredFlag:
     """A device bool that the host reads later: copied without blocking when staged, so reading it waits only for
     the work queued before the copy (on a GPU the forward pass, while the backward pass still runs)."""
 

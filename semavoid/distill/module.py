@@ -2,22 +2,20 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from typing import Any
 
 import lightning as L
 import torch
 from torch import Tensor
 
-from ..config import loss_problems, section
+from ..config import LossConfig, OptimConfig, StudentInit, Trainable, parse_section, plain
 from ..data.augment import BatchAugment
 from ..detectors.base import Detector
 from ..detectors.heads import train_detection_only
 from ..errors import ConfigError, DataError
 from ..losses import masked_kl_per_image
 from ..metrics import MaskedKLMean, compute_on_every_process
-from ..schemas import TRAINABLE, LossConfig, OptimConfig
-from .host_flag import HostFlag
+from .deferred_flag import DeferredFlag
 from .objective import distillation_objective, objective_from_maps
 from .schedule import WarmupPlateau
 from .student import (
@@ -44,8 +42,8 @@ class DistillationModule(L.LightningModule):
         teacher: any :class:`~semavoid.detectors.Detector`.
         student: any :class:`~semavoid.detectors.Detector` (same class as the teacher when ``student_init='teacher'``).
         student_init: ``teacher`` (copy the teacher's weights) or ``scratch`` (keep the student's own init).
-        loss: :class:`~semavoid.schemas.LossConfig` or a mapping.
-        optim: :class:`~semavoid.schemas.OptimConfig` or a mapping.
+        loss: :class:`~semavoid.config.LossConfig` or a mapping (checked by it).
+        optim: :class:`~semavoid.config.OptimConfig` or a mapping (checked by it).
         save_teacher: keep the teacher's weights in checkpoints.
         augment: optional on-device augmentation of training batches (flips, colour jitter).
         student_spec: the student's detector config, stored in the checkpoint so it can be rebuilt.
@@ -71,19 +69,15 @@ class DistillationModule(L.LightningModule):
         desc_nms: int = 3,
     ):
         super().__init__()
-        if student_init not in ("teacher", "scratch"):
-            raise ConfigError(f"student_init must be 'teacher' or 'scratch', got {student_init!r}")
-        if trainable not in TRAINABLE:
-            raise ConfigError(f"trainable must be one of {list(TRAINABLE)}, got {trainable!r}")
-        self.loss_cfg = loss if isinstance(loss, LossConfig) else section(loss, LossConfig, "loss")
-        self.optim_cfg = optim if isinstance(optim, OptimConfig) else section(optim, OptimConfig, "optim")
-        if problems := loss_problems(self.loss_cfg):  # the same check as the CLI's start-up validation
-            raise ConfigError("; ".join(problems))
-        self.save_hyperparameters(
+        student_init = str(StudentInit.parse(student_init, "student_init"))
+        trainable = str(Trainable.parse(trainable, "trainable"))
+        self.loss_cfg = loss if isinstance(loss, LossConfig) else parse_section(LossConfig, loss, "loss")
+        self.optim_cfg = optim if isinstance(optim, OptimConfig) else parse_section(OptimConfig, optim, "optim")
+        self.save_hyperparameters(  # plain values: checkpoints are read back with weights_only=True
             {
                 "student_init": student_init,
-                "loss": asdict(self.loss_cfg),
-                "optim": asdict(self.optim_cfg),
+                "loss": plain(self.loss_cfg),
+                "optim": plain(self.optim_cfg),
                 "save_teacher": save_teacher,
                 "student_spec": student_spec,
                 "trainable": trainable,
@@ -112,7 +106,7 @@ class DistillationModule(L.LightningModule):
         self._counters = torch.zeros(len(_COUNTERS), dtype=torch.long)
         self._skips_in_a_row = 0
         self._skip_window: Tensor | None = None  # any micro-batch since the last optimizer step asked for a skip
-        self._skip_flag = HostFlag()
+        self._skip_flag = DeferredFlag()
         self.val_kl = MaskedKLMean()  # the validation KL, summed over processes; it drives checkpoints and the LR
         self.val_loss = MaskedKLMean()  # the training objective on the validation batches (a mean over images)
 

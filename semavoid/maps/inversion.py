@@ -33,7 +33,7 @@ from ..features import Features
 from ..features.h5 import read_features
 from ..io.images import read_rgb
 from ..privacy.attack import train_attack
-from ..privacy.benchmark import PrivacyConfig
+from ..privacy.config import AttackConfig
 from ..privacy.inversion import AttackSample, SparseFeatureDataset
 from ..privacy.metrics import feature_leakage, masked_fidelity
 from ..privacy.sparse import sparse_feature_image
@@ -275,8 +275,8 @@ def invert_map(
     audit_s = _view_samples(audited, mode, size, visibility, max_points)
     _check_samples(train_s, audit_s, depth)
     scale = SparseFeatureDataset.scale_for(train_s)  # the attacker's scale, applied unchanged to the audited map
-    conf = PrivacyConfig(steps=steps, batch_size=batch_size, lr=lr, base_channels=base_channels, depth=depth,
-                         seed=seed, reuse_attack=False)  # fmt: skip
+    conf = AttackConfig(steps=steps, batch_size=batch_size, lr=lr, base_channels=base_channels, depth=depth,
+                        seed=seed, reuse_attack=False)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         model = train_attack(SparseFeatureDataset(train_s, scale), conf, Path(tmp) / "attack.ckpt", "", None)
     rows = _audit(model, SparseFeatureDataset(audit_s, scale))

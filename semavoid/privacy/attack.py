@@ -8,17 +8,14 @@ import logging
 import warnings
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import lightning as L
 import torch
 from torch.utils.data import DataLoader
 
+from .config import AttackConfig, PrivacyConfig
 from .inversion import InversionModule, SparseFeatureDataset
 from .perceptual import PerceptualLoss
-
-if TYPE_CHECKING:
-    from .benchmark import PrivacyConfig
 
 log = logging.getLogger("semavoid.eval")
 
@@ -44,7 +41,7 @@ def attack_key(conf: PrivacyConfig, fraction: float | list[float], scale: float,
 
 
 def train_attack(
-    train: SparseFeatureDataset, conf: PrivacyConfig, ckpt: Path, key: str, perceptual: PerceptualLoss | None
+    train: SparseFeatureDataset, conf: AttackConfig, ckpt: Path, key: str, perceptual: PerceptualLoss | None
 ) -> InversionModule:
     """Train the attack, or reuse the checkpoint made with exactly the same settings, features and data."""
     channels = train[0]["features"].shape[0]

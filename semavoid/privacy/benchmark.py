@@ -5,9 +5,7 @@ the avoided class it reconstructs on images it never saw (inside vs outside the 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -17,15 +15,16 @@ from ..eval.cache import FeatureCache
 from ..eval.registry import BenchmarkResult, register_benchmark
 from ..features import GroundTruthMasker
 from .attack import attack_key, train_attack
+from .config import PrivacyConfig, ProbeConfig
 from .data import check_disjoint, folder_split, synthetic_split
-from .fixed import ATTACKER_BUDGETS, ATTACKS, check_channels, describe, fixed_attack, fixed_budgets
+from .fixed_attacker import check_channels, fixed_attack, fixed_budgets
 from .inversion import AttackSample, InversionModule, SparseFeatureDataset
 from .metrics import feature_leakage, masked_fidelity
-from .perceptual import VGG16_URL, PerceptualLoss
+from .perceptual import PerceptualLoss
 from .probes import YoloPersons, check_probes
 from .prw import PRW, read_prw
-from .reid_probe import ReidConfig, ReidProbe, prw_split
-from .report import run_probes, write_report
+from .reid_probe import ReidProbe, prw_split
+from .report import describe, run_probes, write_report
 from .sparse import budget
 
 log = logging.getLogger("semavoid.eval")
@@ -33,72 +32,6 @@ log = logging.getLogger("semavoid.eval")
 __all__ = ["PrivacyConfig", "run_privacy"]
 
 PER_IMAGE = ("psnr_in", "psnr_out", "ssim_in", "ssim_out", "mae_in", "mae_out", "error_ratio")
-
-
-@dataclass
-class PrivacyConfig:
-    source: str = "synthetic"
-    num_attack: int = 256
-    num_audit: int = 32
-    seed: int = 0
-    size: int = 96
-    classes: list[str] = field(default_factory=lambda: ["person"])
-    attack_images: str = ""
-    audit_images: str = ""
-    audit_masks: str = ""
-    mask_values: dict[str, int] = field(default_factory=lambda: {"person": 255})
-    budgets: dict[str, float] = field(default_factory=lambda: {"lkt": 0.0027, "hkt": 0.0107})
-    steps: int = 400
-    batch_size: int = 8
-    lr: float = 2e-3
-    base_channels: int = 16
-    depth: int = 3
-    refine: bool = False
-    attack: str = "adaptive"
-    attacker_features: str = "dedode"
-    attacker_overrides: dict[str, Any] | None = None
-    attacker_budgets: str = "each"
-    prw_full_frames: bool = False
-    with_score: bool = False
-    reuse_attack: bool = True
-    grid_images: int = 4
-    probes: list[str] = field(default_factory=list)
-    yolo_weights: str = ""
-    yolo_confidence: float = 0.25
-    yolo_device: str = "cpu"
-    cpu_nms_fallback: bool = False
-    prw_root: str = ""
-    reid: ReidConfig = field(default_factory=ReidConfig)
-    max_keypoints: int = 200000
-    accelerator: str = "cpu"
-    perceptual_weight: float = 0.0
-    perceptual_weights: str = VGG16_URL
-    perceptual_layers: list[str] = field(default_factory=lambda: ["relu1_2", "relu2_2", "relu3_3"])
-
-
-def _check(conf: PrivacyConfig) -> None:
-    problems = []
-    if conf.attack not in ATTACKS:
-        problems.append(f"attack must be one of {list(ATTACKS)}, got {conf.attack!r}")
-    if conf.attacker_budgets not in ATTACKER_BUDGETS:
-        problems.append(f"attacker_budgets must be one of {list(ATTACKER_BUDGETS)}, got {conf.attacker_budgets!r}")
-    if conf.num_audit < (0 if conf.source == "prw" else 1):  # PRW: 0 audits every query frame
-        problems.append("num_audit must be >= 1 (source=prw: 0 for every query frame)")
-    if conf.num_attack < 1 or conf.batch_size < 1 or conf.steps < 1:
-        problems.append("num_attack, batch_size and steps must be >= 1")
-    if not conf.budgets or any(not 0 < f <= 1 for f in conf.budgets.values()):
-        problems.append(f"budgets must map names to fractions of the pixels in (0, 1], got {dict(conf.budgets)}")
-    if conf.perceptual_weight < 0:
-        problems.append(f"perceptual_weight must be >= 0, got {conf.perceptual_weight}")
-    if not 0 < conf.yolo_confidence < 1:
-        problems.append(f"yolo_confidence must be in (0, 1), got {conf.yolo_confidence}")
-    r = conf.reid
-    if r.batch_size < 1 or len(r.crop_size) != 2 or min(r.crop_size) < 8 or not 0 <= r.min_visible <= 1:
-        problems.append("reid: batch_size >= 1, crop_size [H, W] of at least 8 pixels, min_visible in [0, 1]")
-    if conf.size % 2**conf.depth or conf.depth < 1:
-        problems.append(f"size must be a multiple of 2**depth = {2**conf.depth} (depth >= 1), got {conf.size}")
-    if problems:
-        raise ConfigError("benchmark: " + "; ".join(problems))
 
 
 def _records(conf: PrivacyConfig, prw: PRW | None) -> tuple[list[dict], list[dict]]:
@@ -149,7 +82,7 @@ def _read_prw(conf: PrivacyConfig) -> PRW | None:
     return read_prw(conf.prw_root, conf.reid.max_gallery_frames, query_frames=conf.num_audit)
 
 
-def _build_probes(conf: PrivacyConfig, prw: PRW | None) -> tuple[YoloPersons | None, ReidProbe | None]:
+def _build_probes(conf: ProbeConfig, prw: PRW | None) -> tuple[YoloPersons | None, ReidProbe | None]:
     """The YOLO person detector and the re-identification probe the settings ask for (None where not asked)."""
     need_yolo = "yolo" in conf.probes or ("reid" in conf.probes and "yolo" in conf.reid.boxes)
     if need_yolo and not conf.yolo_weights:
@@ -207,9 +140,10 @@ def _invert_budget(
         return train_attack(data, conf, ckpt, key, perceptual)
 
     if conf.attack == "fixed":
-        name, fractions = fixed_budgets(conf, budget_name, fraction)
+        name, fractions = fixed_budgets(conf, conf.budgets, budget_name)
         model, scale, channels = fixed_attack(
-            conf, out_dir, name, lambda c: [s for f in fractions for s in _samples(c, attack_recs, f)], train,
+            conf, conf.max_keypoints, out_dir, name,
+            lambda c: [s for f in fractions for s in _samples(c, attack_recs, f)], train,
             lambda scale, identity: attack_key(conf, fractions, scale, identity),
         )  # fmt: skip
         audit = SparseFeatureDataset(audit_s, scale, conf.with_score)
@@ -246,7 +180,6 @@ def _means(rows: list[dict]) -> dict[str, float]:
 def run_privacy(cache: FeatureCache, conf: PrivacyConfig, out_dir: Path) -> BenchmarkResult:
     """Per budget: ``psnr_in/out``, ``ssim_in/out``, ``mae_in/out``, ``error_ratio``, ``keypoints_in_mask``,
     ``ink_in_mask`` (means over audited images), a reconstruction grid and ``privacy_report.md``."""
-    _check(conf)
     check_probes(conf.probes, conf.yolo_weights, conf.source)
     prw = _read_prw(conf)
     attack_recs, audit_recs = _records(conf, prw)

@@ -5,36 +5,20 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError, DataError
 from ..io.images import file_source, load_rgb, square_box, square_crop
+from .config import ReidConfig
 from .probes import box_iou
 from .prw import PRW, PersonBox
-from .reid import ReidEmbedder, crop_box, rank_accuracy
+from .reid_ranking import ReidEmbedder, crop_box, rank_accuracy
 
-__all__ = ["ReidConfig", "ReidProbe", "prw_split"]
+__all__ = ["ReidProbe", "prw_split"]
 
 log = logging.getLogger("semavoid.eval")
-
-
-@dataclass
-class ReidConfig:
-    """``benchmark.reid``: the re-identification model and protocol (see :class:`~semavoid.privacy.ReidEmbedder`)."""
-
-    backend: str = "torchreid"
-    model: Any = "osnet_x1_0"
-    weights: str = ""
-    boxes: list[str] = field(default_factory=lambda: ["gt"])  # gt and/or yolo (needs benchmark.yolo_weights)
-    cross_camera: bool = True
-    crop_size: list[int] = field(default_factory=lambda: [256, 128])
-    batch_size: int = 64
-    min_visible: float = 0.5  # queries cut by the square crop below this fraction are dropped (not full frames)
-    max_gallery_frames: int = 0  # 0: every test frame
-    device: str = "cpu"
 
 
 def prw_split(

@@ -1,6 +1,7 @@
-"""Person re-identification from reconstructions (the paper's Table 2): is a person cropped from an inverted image
-found among crops of the original images? Embeddings by torchreid (OSNet, as the paper) or any torch module;
-ranking as in the Market-1501/PRW protocol (CMC Rank-k and mAP over cosine distances)."""
+"""Person re-identification as a ranking, on any person crops: embeddings by torchreid (OSNet, as the paper) or
+any torch module, then CMC Rank-k and mAP of queries against a gallery over cosine distances (the Market-1501/PRW
+protocol). The privacy audit's probe on PRW frames (:mod:`semavoid.privacy.reid_probe`, the paper's Table 2) is
+built on it."""
 
 from __future__ import annotations
 

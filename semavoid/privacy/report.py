@@ -1,18 +1,16 @@
-"""The privacy benchmark's probes on one version of the audited images, and its markdown report."""
+"""The privacy benchmark's probes on one version of the audited images, its markdown report and what its results
+record of the attack protocol."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
-from .fixed import protocol
+from .config import PrivacyConfig, ProbeConfig
 from .probes import YoloPersons, person_detection_probe
 from .reid_probe import ReidProbe
 
-if TYPE_CHECKING:
-    from .benchmark import PrivacyConfig
-
-__all__ = ["run_probes", "write_report", "ORACLE_NOTE"]
+__all__ = ["ORACLE_NOTE", "describe", "protocol", "run_probes", "write_report"]
 
 ORACLE_NOTE = (
     "the benchmark's ground-truth class masks (semantic_filter=gt), an ORACLE segmentation network, not the paper's "
@@ -21,7 +19,7 @@ ORACLE_NOTE = (
 
 
 def run_probes(
-    conf: PrivacyConfig, images: list, records: list[dict], yolo: YoloPersons | None, reid: ReidProbe | None, what: str
+    conf: ProbeConfig, images: list, records: list[dict], yolo: YoloPersons | None, reid: ReidProbe | None, what: str
 ) -> dict[str, float]:
     """The optional probes on one version (``original`` or ``inversion``) of the audited images."""
     out = {}
@@ -33,6 +31,31 @@ def run_probes(
         for k, v in reid.evaluate(images, records, boxes).items():
             out[f"reid_{boxes}_{k}_{what}"] = v
     return out
+
+
+def describe(conf: PrivacyConfig) -> dict[str, Any]:
+    """What ``results.json``'s info records of the attack protocol and its training."""
+    out: dict[str, Any] = {"attack": conf.attack}
+    if conf.attack == "fixed":
+        out["attacker_features"] = conf.attacker_label
+        out["attacker_budgets"] = conf.attacker_budgets
+    out["attack_training"] = {"steps": conf.steps, "batch_size": conf.batch_size, "lr": conf.lr, "size": conf.size}
+    return out
+
+
+def protocol(conf: PrivacyConfig) -> str:
+    """One sentence on the attack protocol and its training, for the report's header."""
+    if conf.attack == "fixed":
+        scope = "one attacker for every budget" if conf.attacker_budgets == "all" else "one attacker per budget"
+        who = f"fixed, {scope}, trained on {conf.attacker_label} features and applied to every method"
+    else:
+        who = "adaptive, one attacker per budget trained on this method's own features"
+    net = f"U-Net width {conf.base_channels}, depth {conf.depth}" + (", refined" if conf.refine else "")
+    loss = f"L1 + {conf.perceptual_weight:g} x perceptual" if conf.perceptual_weight > 0 else "L1"
+    return (
+        f"Attack: {who}. Training: {conf.steps} steps, batch {conf.batch_size}, Adam with learning rate "
+        f"{conf.lr:g}, {conf.size} x {conf.size} attack images; {net}; {loss} loss."
+    )
 
 
 def _header(conf: PrivacyConfig, m: dict[str, float], oracle: bool) -> list[str]:
