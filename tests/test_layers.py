@@ -90,8 +90,8 @@ def _import_time_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
 def _module_graph(root: Path = ROOT) -> dict[str, set[str]]:
     """Module -> the modules of the package at ``root`` that importing it runs (a package is its ``__init__``).
 
-    ``from m import x`` runs ``m``'s packages, then ``m``'s code, or only the submodule ``m.x`` when ``m`` is a package
-    that already runs (the importer's own packages run before it, so they count only for names taken from them)."""
+    ``from m import x`` runs ``m``'s packages and ``m``, then the submodule ``m.x`` if ``x`` is one; the importer's
+    own packages already run before it, so they count only for names taken from their code."""
     names = {}
     for path in root.rglob("*.py"):
         rel = path.relative_to(root.parent).with_suffix("")
@@ -110,8 +110,8 @@ def _module_graph(root: Path = ROOT) -> dict[str, set[str]]:
         for node in _import_time_imports(ast.parse(path.read_text())):
             for mod, taken in _imported(node, package):
                 subs = {f"{mod}.{n}" for n in taken} & modules
-                from_code = len(subs) < len(taken) or (not taken and mod not in running)  # mod's own code runs
-                targets |= (prefixes(mod) - running) | subs | ({mod} if from_code else set())
+                names_of_mod = len(subs) < len(taken)  # names its code defines: that code must have run
+                targets |= (prefixes(mod) - running) | subs | ({mod} if names_of_mod or mod not in running else set())
         graph[name] = (targets & modules) - {name}
     return graph
 
@@ -182,12 +182,14 @@ def test_the_module_check_catches_a_cycle(tmp_path):
         "b.py": "B = 2\ndef f():\n    from .a import A\n",
         "sub/__init__.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from ..a import A\n",
         "sub/c.py": "import pkg.sub\n",
+        "d.py": "from pkg.sub import c\n",
     }
     for name, text in files.items():
         (pkg / name).write_text(text)
     graph = _module_graph(pkg)
     assert graph == {"pkg": {"pkg.a", "pkg.sub"}, "pkg.a": {"pkg.b"}, "pkg.b": set(), "pkg.sub": set(),
-                     "pkg.sub.c": set()}  # fmt: skip
+                     "pkg.sub.c": set(),
+                     "pkg.d": {"pkg.sub", "pkg.sub.c"}}  # fmt: skip
     assert _cycle(graph) is None
     (pkg / "b.py").write_text("from . import a\nB = 2\n")
     assert _cycle(_module_graph(pkg)) == ["pkg.a", "pkg.b", "pkg.a"]
