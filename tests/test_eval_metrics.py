@@ -124,11 +124,11 @@ def test_sn_filter_keeps_the_budget_off_the_mask():
 def test_unknown_feature_options_and_names_fail_loudly():
     with pytest.raises(ConfigError, match=r"unknown option\(s\) \['max_keypoint'\]"):
         build_features({"name": "sift", "max_keypoint": 10})
-    with pytest.raises(ConfigError, match="registered: .*sift"):
+    with pytest.raises(ConfigError, match="registered feature methods: .*sift"):
         build_features({"name": "surf"})
     with pytest.raises(ConfigError, match="unknown descriptor"):
         build_features({"name": "detector", "detector": {"name": "classical"}, "descriptor": {"name": "hardnet"}})
-    with pytest.raises(ConfigError, match="valid: avoidance, hpatches, privacy, relpose"):
+    with pytest.raises(ConfigError, match="registered benchmarks: avoidance, hpatches, privacy, relpose"):
         get_benchmark("megadepth")
 
 

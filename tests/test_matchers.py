@@ -115,7 +115,7 @@ def test_mnn_is_unchanged_and_the_default(disk_lg):
     f0, f1 = _features(30, 0), _features(35, 1)
     sift = build_features({"name": "sift", "max_keypoints": 10})
     mnn = build_matcher(None, sift)
-    assert isinstance(mnn, MutualNNMatcher) and mnn.identity() == {"name": "mnn", "metric": "l2"}
+    assert isinstance(mnn, MutualNNMatcher) and mnn.identity() == {"class": "MutualNNMatcher", "name": "mnn", "metric": "l2"}
     np.testing.assert_array_equal(
         mnn.match(f0, f1, (64, 64), (64, 64)), mutual_nn_match(f0.descriptors, f1.descriptors)
     )

@@ -78,7 +78,7 @@ def test_the_feature_option_refines_enters_the_identity_and_refuses_unknown_valu
     plain = DetectorFeatures(spec, desc, max_keypoints=16)
     torch.manual_seed(0)
     refined = DetectorFeatures(spec, desc, max_keypoints=16, refine="quadratic")
-    assert "refine" not in plain.identity()  # caches made before the option stay valid
+    assert plain.identity()["refine"] == "none"
     assert refined.identity()["refine"] == "quadratic" and refined.identity() != plain.identity()
     image = np.random.default_rng(0).integers(0, 256, (32, 40, 3), dtype=np.uint8)
     a, b = plain.extract(image), refined.extract(image)

@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..identity import Identified
 from ..keypoints import select_keypoints
 
 __all__ = ["Detector", "IMAGENET_MEAN", "IMAGENET_STD"]
@@ -17,7 +18,7 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
-class Detector(nn.Module):
+class Detector(Identified, nn.Module):
     """Base class of every detector in semavoid.
 
     ``forward(images (B,3,H,W) float in [0,1]) -> logits (B,1,H,W) float32`` at the input resolution. The
@@ -30,6 +31,8 @@ class Detector(nn.Module):
     logits and dense descriptors from one network pass) and :meth:`describe` (its own way of sampling them at
     keypoints); :meth:`dense` is the public one-pass call. :meth:`detection_parameters` names the parameters that
     make the keypoint map and nothing else (see :func:`semavoid.detectors.train_detection_only`).
+    :meth:`identity` is derived from the constructor's arguments (:class:`~semavoid.identity.Identified`); the
+    weights are not part of it (a feature method adds their digest).
 
     Class attributes a subclass may set:
         size_multiple: what the padded size is a multiple of: the network's stride, or the multiple its upstream

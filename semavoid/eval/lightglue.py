@@ -246,16 +246,16 @@ class LightGlueMatcher(Matcher):
             pred = self.net({"image0": self._inputs(f0, size0), "image1": self._inputs(f1, size1)})
         return pred["matches"][0].cpu().numpy().astype(np.int64).reshape(-1, 2)
 
-    def identity(self) -> dict[str, Any]:
-        conf = self.net.conf
-        return super().identity() | {
-            "features": self.features,
-            "weights": self.source,
-            "weights_sha1": self._sha1,
-            "filter_threshold": conf.filter_threshold,
-            "depth_confidence": conf.depth_confidence,
-            "width_confidence": conf.width_confidence,
-        }
+    def identity_value(self, name: str, value: Any) -> Any:
+        # what the arguments resolved to: the weight file read, kornia's preset for an option left at None
+        if name in ("features", "weights"):
+            return self.features if name == "features" else self.source
+        if name in ("filter_threshold", "depth_confidence", "width_confidence"):
+            return getattr(self.net.conf, name)
+        return super().identity_value(name, value)
+
+    def identity_extra(self) -> dict[str, Any]:
+        return super().identity_extra() | {"weights_sha1": self._sha1}
 
     @property
     def label(self) -> str:

@@ -11,18 +11,22 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from ..errors import ConfigError
 from ..features import FeatureMethod, Features
+from ..identity import Identified
 from ..io.images import load_rgb
+from ..registry import Registry
 from .cache import FeatureCache
 from .matching import mutual_nn_match
 from .registry import validated_config
 
-__all__ = ["Matcher", "MutualNNMatcher", "MNNConfig", "MATCHERS", "register_matcher", "build_matcher", "image_size"]
+__all__ = [
+    "Matcher", "MutualNNMatcher", "MNNConfig", "MATCHERS", "MatcherEntry", "register_matcher", "build_matcher",
+    "image_size",
+]  # fmt: skip
 
 # (W, H) of an image, as FeatureCache.image_size returns it
 ImageSize = tuple[int, int]
@@ -38,8 +42,9 @@ def image_size(cache: FeatureCache, name: str, path: str | Path) -> ImageSize:
     return size
 
 
-class Matcher(ABC):
-    """Index pairs between the features of two images.
+class Matcher(Identified, ABC):
+    """Index pairs between the features of two images. :meth:`identity` (written to the benchmark's ``info.json``
+    and guarding ``matches.h5``) is derived from the constructor's arguments, plus the registered name.
 
     Attributes:
         name: the registered name (``conf/matcher/<name>.yaml``).
@@ -61,8 +66,8 @@ class Matcher(ABC):
             ``(M,2)`` int64 pairs ``(i0, i1)`` of indices into ``f0`` and ``f1``.
         """
 
-    def identity(self) -> dict[str, Any]:
-        """Everything that changes the matches (written to the benchmark's ``info.json``)."""
+    def identity_extra(self) -> dict[str, Any]:
+        """The registered name."""
         return {"name": self.name}
 
     @property
@@ -94,13 +99,20 @@ class MutualNNMatcher(Matcher):
     def match(self, f0: Features, f1: Features, size0: ImageSize, size1: ImageSize) -> np.ndarray:
         return mutual_nn_match(f0.descriptors, f1.descriptors, self.metric)
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"metric": self.metric}
-
 
 # builder(validated config, feature method, features config mapping) -> Matcher
 MatcherBuilder = Callable[[Any, FeatureMethod, Mapping[str, Any]], Matcher]
-MATCHERS: dict[str, tuple[type, MatcherBuilder]] = {}
+
+
+class MatcherEntry(NamedTuple):
+    """A registered matcher: the dataclass of its config and its builder."""
+
+    schema: type
+    build: MatcherBuilder
+
+
+# entry-point group ``semavoid.matchers``
+MATCHERS: Registry[MatcherEntry] = Registry("matcher", origin=lambda entry: entry.build)
 
 
 def register_matcher(name: str, schema: type) -> Callable[[MatcherBuilder], MatcherBuilder]:
@@ -112,7 +124,7 @@ def register_matcher(name: str, schema: type) -> Callable[[MatcherBuilder], Matc
     """
 
     def deco(build: MatcherBuilder) -> MatcherBuilder:
-        MATCHERS[name] = (schema, build)
+        MATCHERS.add(name, MatcherEntry(schema, build))
         return build
 
     return deco
@@ -138,7 +150,5 @@ def build_matcher(
     """
     conf = dict(conf or {"name": "mnn"})
     name = conf.get("name")
-    if name not in MATCHERS:
-        raise ConfigError(f"unknown matcher {name!r}; valid: {', '.join(sorted(MATCHERS))}")
-    schema, build = MATCHERS[name]
+    schema, build = MATCHERS.lookup(name)
     return build(validated_config(schema, conf, f"matcher {name}"), method, dict(spec or {}))

@@ -21,6 +21,7 @@ from ..detectors.base import Detector
 from ..errors import ConfigError, MissingResourceError
 from ..features import FeatureMethod, Features, PlainExtractor
 from ..features.dense import DetectorFeatures
+from ..identity import Identified
 from ..schemas import MatchingCheckConfig
 from .bench_hpatches import HPatchesConfig, run_hpatches
 from .cache import FeatureCache
@@ -77,7 +78,7 @@ def write_photo_sequences(root: str | Path, conf: MatchingCheckConfig) -> list[s
     return write_homography_sequences(root, photos, seed=conf.seed, size=tuple(conf.size), strength=conf.strength)
 
 
-class AgainstReference:
+class AgainstReference(Identified):
     """An extractor for the ``hpatches`` benchmark: ``reference``'s features on image 1 of every sequence (the map
     a deployed model built), ``query``'s on images 2..6, so MMA and MHA measure whether ``query``'s descriptors
     still match ``reference``'s (hloc-style image names ``<sequence>/1.ppm``)."""
@@ -89,10 +90,6 @@ class AgainstReference:
     def __call__(self, image: np.ndarray, record: Mapping[str, Any]) -> Features:
         """Features of ``image`` (``(H,W,3)`` uint8) by the reference (image 1) or the query (any other)."""
         return (self.reference if Path(str(record["name"])).stem == "1" else self.query).extract(image)
-
-    def identity(self) -> dict[str, Any]:
-        """Both methods' identities."""
-        return {"reference": self.reference.identity(), "query": self.query.identity()}
 
 
 def _hpatches(extractor: Any, bench: HPatchesConfig, prefix: str, thresholds: list[float]) -> dict[str, float]:

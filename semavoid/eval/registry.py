@@ -3,18 +3,15 @@ for its config (unknown keys fail at start-up, before any extraction)."""
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
 from omegaconf import OmegaConf
 
 from ..errors import ConfigError
-
-log = logging.getLogger("semavoid.eval")
+from ..registry import Registry
 
 __all__ = [
     "BenchmarkResult", "Benchmark", "BENCHMARKS", "register_benchmark", "get_benchmark", "benchmark_config",
@@ -54,7 +51,8 @@ class Benchmark:
     matches: bool = False
 
 
-BENCHMARKS: dict[str, Benchmark] = {}
+ENTRY_POINT_GROUP = "semavoid.benchmarks"
+BENCHMARKS: Registry[Benchmark] = Registry("benchmark", group=ENTRY_POINT_GROUP, origin=lambda bench: bench.run)
 
 
 def register_benchmark(
@@ -79,39 +77,23 @@ def register_benchmark(
     """
 
     def deco(fn: Callable[..., BenchmarkResult]) -> Callable[..., BenchmarkResult]:
-        BENCHMARKS[name] = Benchmark(
-            name, schema, fn, x_label, tuple(lower_is_better), tuple(table_keys), log_x, matches
+        BENCHMARKS.add(
+            name, Benchmark(name, schema, fn, x_label, tuple(lower_is_better), tuple(table_keys), log_x, matches)
         )
         return fn
 
     return deco
 
 
-ENTRY_POINT_GROUP = "semavoid.benchmarks"
-_plugins_loaded: list[str] = []
-
-
 def load_plugins() -> list[str]:
     """Import every module named in the ``semavoid.benchmarks`` entry-point group (each registers its benchmarks,
     e.g. ``privacy = "semavoid.privacy.benchmark"``); once per process. Returns the loaded entry-point names."""
-    if not _plugins_loaded:
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            try:
-                ep.load()
-            except Exception as exc:  # a broken third-party plug-in must not hide the built-in benchmarks
-                log.warning("benchmark plug-in %s (%s) failed to load: %s", ep.name, ep.value, exc)
-                continue
-            _plugins_loaded.append(ep.name)
-    return list(_plugins_loaded)
+    return BENCHMARKS.load_plugins()
 
 
 def get_benchmark(name: str) -> Benchmark:
-    """The registered benchmark ``name`` (the list of valid names otherwise)."""
-    if name not in BENCHMARKS:
-        load_plugins()
-    if name not in BENCHMARKS:
-        raise ConfigError(f"unknown benchmark {name!r}; valid: {', '.join(sorted(BENCHMARKS))}")
-    return BENCHMARKS[name]
+    """The registered benchmark ``name`` (the plug-ins loaded first if it is not; the registered names otherwise)."""
+    return BENCHMARKS.lookup(name)
 
 
 def validated_config(schema: type, conf: Mapping[str, Any], what: str) -> Any:

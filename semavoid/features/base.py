@@ -15,7 +15,8 @@ from typing import Any, ClassVar, Literal, TypeVar
 import numpy as np
 
 from ..errors import ConfigError
-from ..utils import check_kwargs
+from ..identity import Identified
+from ..registry import Registry
 
 __all__ = ["Features", "FeatureMethod", "FEATURE_METHODS", "register_features", "build_features"]
 
@@ -69,12 +70,13 @@ class Features:
         )
 
 
-class FeatureMethod(ABC):
+class FeatureMethod(Identified, ABC):
     """A keypoint detector paired with a descriptor.
 
     ``extract(image, exclude)`` returns at most ``max_keypoints`` :class:`Features`. ``exclude`` (bool ``(H,W)``,
     True = never a keypoint) is how the ``+SN`` composition filters a method: every method honours it natively, so
-    the budget is filled from the allowed pixels instead of leaving holes.
+    the budget is filled from the allowed pixels instead of leaving holes. :meth:`identity` (what the feature cache
+    stores and checks) is derived from the constructor's arguments (:class:`~semavoid.identity.Identified`).
 
     Attributes:
         metric: descriptor distance, ``"l2"`` or ``"hamming"``.
@@ -92,34 +94,18 @@ class FeatureMethod(ABC):
     def extract(self, image: np.ndarray, exclude: np.ndarray | None = None) -> Features:
         """Features of ``image`` (``(H,W,3)`` uint8 RGB); ``exclude`` bool ``(H,W)`` or None."""
 
-    def identity(self) -> dict[str, Any]:
-        """Everything that changes the output (stored with cached features, so a stale cache is detected)."""
-        return {"class": type(self).__qualname__, "max_keypoints": self.max_keypoints}
 
-
-FEATURE_METHODS: dict[str, type[FeatureMethod]] = {}
+# entry-point group ``semavoid.features``
+FEATURE_METHODS: Registry[type[FeatureMethod]] = Registry("feature method", FeatureMethod, group="semavoid.features")
 F = TypeVar("F", bound=type[FeatureMethod])
 
 
 def register_features(name: str) -> Callable[[F], F]:
     """Class decorator: make a :class:`FeatureMethod` buildable as ``{name: <name>, ...}``."""
-
-    def deco(cls: F) -> F:
-        if name in FEATURE_METHODS and FEATURE_METHODS[name] is not cls:
-            raise ValueError(f"feature method {name!r} is already registered to {FEATURE_METHODS[name].__qualname__}")
-        FEATURE_METHODS[name] = cls
-        return cls
-
-    return deco
+    return FEATURE_METHODS.register(name)
 
 
 def build_features(spec: Mapping[str, Any]) -> FeatureMethod:
-    """Make a feature method from ``{name: <registered name>, **options}`` (``label`` and ``lightglue``, the name
-    in tables and the LightGlue weights of ``matcher=lightglue``, are ignored here)."""
-    kwargs = {k: v for k, v in dict(spec).items() if k not in ("label", "lightglue")}
-    name = kwargs.pop("name", None)
-    if name not in FEATURE_METHODS:
-        raise ConfigError(f"unknown feature method {name!r}; registered: {', '.join(sorted(FEATURE_METHODS))}")
-    cls = FEATURE_METHODS[name]
-    check_kwargs(cls, kwargs, f"feature method {cls.__name__}")
-    return cls(**kwargs)
+    """Make a feature method from ``{name: <registered name> | _target_: <class>, **options}`` (``label`` and
+    ``lightglue``, the name in tables and the LightGlue weights of ``matcher=lightglue``, are ignored here)."""
+    return FEATURE_METHODS.build(spec, ignore=("label", "lightglue"))

@@ -81,13 +81,11 @@ class DetectorFeatures(FeatureMethod):
 
             detector = load_detector(detector)
         if isinstance(detector, Detector):  # already built (e.g. by semavoid.load_detector)
-            self.detector_spec = {"class": type(detector).__qualname__}
             self.detector = detector.eval().to(self.device)
         else:
-            self.detector_spec = dict(detector)
-            if str(self.detector_spec.get("weights")) == "???":
+            if str(detector.get("weights")) == "???":
                 raise ConfigError("set the detector's weights: features.detector.weights=<student.pt or checkpoint>")
-            self.detector = build_detector(self.detector_spec).eval().to(self.device)
+            self.detector = build_detector(detector).eval().to(self.device)
         self.descriptor = build_descriptor(descriptor, device=device)
         if isinstance(self.descriptor, OwnDescriptor):  # the detector's own dense descriptors, same pass
             self.descriptor.bind(self.detector)
@@ -121,17 +119,12 @@ class DetectorFeatures(FeatureMethod):
             )
         return out
 
-    def identity(self) -> dict[str, Any]:
-        # only when set, so that the caches of the methods without a threshold stay valid
-        extra = {} if self.logit_threshold is None else {"logit_threshold": self.logit_threshold}
-        if self.refine != "none":  # likewise: whole-pixel caches stay valid, refined ones never mix with them
-            extra["refine"] = self.refine
-        return super().identity() | {
-            "detector": {k: str(v) for k, v in self.detector_spec.items()},
-            "weights_sha1": self._weights_sha1,
-            "descriptor": self.descriptor.identity(),
-            "selection": self.selection,
-            "nms": self.nms,
-            "border": self.border,
-            **extra,
-        }
+    def identity_value(self, name: str, value: Any) -> Any:
+        if name == "descriptor":  # the built descriptor's identity: its weights' digest, the options it resolved
+            return self.descriptor.identity()
+        if name == "nms":  # None stands for the selection's default
+            return self.nms
+        return super().identity_value(name, value)
+
+    def identity_extra(self) -> dict[str, Any]:
+        return {"weights_sha1": self._weights_sha1}

@@ -4,6 +4,7 @@ avoidance)."""
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -20,9 +21,10 @@ from ..detectors.dedode import DeDoDeL
 from ..detectors.registry import DETECTORS
 from ..detectors.weights import load_detector_weights
 from ..errors import ConfigError
+from ..identity import Identified
 from ..io.weights import state_sha1
 from ..masks.base import pixel_of
-from ..utils import check_kwargs
+from ..registry import Registry
 from .opencv import sift_descriptors
 
 __all__ = [
@@ -32,6 +34,7 @@ __all__ = [
     "PatchDescriptor",
     "NoDescriptor",
     "OwnDescriptor",
+    "DESCRIPTORS",
     "build_descriptor",
 ]
 
@@ -39,20 +42,17 @@ __all__ = [
 _DEDODE_MULTIPLE = DeDoDeL.size_multiple
 
 
-class Descriptor(ABC):
+class Descriptor(Identified, ABC):
     """``describe(image (H,W,3) uint8, keypoints (N,2) xy) -> ((D,N) float32 L2-comparable, kept bool (N,))``.
 
     ``kept`` is False for keypoints the descriptor could not describe (they are dropped, never given a dummy
-    descriptor that would match other dummies).
+    descriptor that would match other dummies). :meth:`identity` is derived from the constructor's arguments.
     """
 
     dim: int
 
     @abstractmethod
     def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-    def identity(self) -> dict[str, Any]:
-        return {"class": type(self).__qualname__}
 
 
 class NoDescriptor(Descriptor):
@@ -79,9 +79,6 @@ class SiftDescriptor(Descriptor):
     def describe(self, image: np.ndarray, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return sift_descriptors(image, keypoints, self.size)
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"size": self.size}
-
 
 class PatchDescriptor(Descriptor):
     """The raw RGB patch around each keypoint (``3 * size**2`` values in [0,1]): a deliberately leaky descriptor,
@@ -105,9 +102,6 @@ class PatchDescriptor(Descriptor):
         dy, dx = np.mgrid[0 : self.size, 0 : self.size]
         patches = padded[y[:, None, None] + dy, x[:, None, None] + dx]  # (N, s, s, 3)
         return np.ascontiguousarray(patches.reshape(len(x), -1).T), np.ones(len(x), bool)
-
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"size": self.size}
 
 
 class _DeDoDeNet(nn.Module):
@@ -160,8 +154,11 @@ class DeDoDeDescriptor(Descriptor):
         self.dim = d.shape[0]
         return F.normalize(d, dim=0).cpu().numpy(), np.ones(len(keypoints), bool)
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"kind": self.kind, "weights": self.weights, "sha1": state_sha1(self.model)}
+    def identity_value(self, name: str, value: Any) -> Any:
+        return self.kind if name == "kind" else super().identity_value(name, value)  # as inferred from a weight name
+
+    def identity_extra(self) -> dict[str, Any]:
+        return {"sha1": state_sha1(self.model)}
 
 
 class OwnDescriptor(Descriptor):
@@ -196,17 +193,17 @@ class OwnDescriptor(Descriptor):
         d = self.detector.describe(descriptors[None], kp)[0]  # (N, D)
         return np.ascontiguousarray(d.T.cpu().numpy(), np.float32), np.ones(len(keypoints), bool)
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"detector": self._owner}  # the weights are in the feature method's identity
+    def identity_extra(self) -> dict[str, Any]:
+        return {"detector": self._owner}  # the weights are in the feature method's identity
 
 
-_DESCRIPTORS: dict[str, type[Descriptor]] = {
-    "none": NoDescriptor,
-    "sift": SiftDescriptor,
-    "dedode": DeDoDeDescriptor,
-    "patch": PatchDescriptor,
-    "own": OwnDescriptor,
-}
+# entry-point group ``semavoid.descriptors``
+DESCRIPTORS: Registry[type[Descriptor]] = Registry("descriptor", Descriptor)
+for _name, _cls in [
+    ("none", NoDescriptor), ("sift", SiftDescriptor), ("dedode", DeDoDeDescriptor), ("patch", PatchDescriptor),
+    ("own", OwnDescriptor),
+]:  # fmt: skip
+    DESCRIPTORS.add(_name, _cls)
 
 
 def build_descriptor(spec: Mapping[str, Any] | None, device: str = "cpu") -> Descriptor:
@@ -214,11 +211,7 @@ def build_descriptor(spec: Mapping[str, Any] | None, device: str = "cpu") -> Des
     descriptors that run a network."""
     if spec is None:
         return NoDescriptor()
-    kwargs = dict(spec)
-    name = kwargs.pop("name", None)
-    if name == "dedode":
-        kwargs.setdefault("device", device)
-    if name not in _DESCRIPTORS:
-        raise ConfigError(f"unknown descriptor {name!r}; valid: {sorted(_DESCRIPTORS)}")
-    check_kwargs(_DESCRIPTORS[name], kwargs, f"descriptor {_DESCRIPTORS[name].__name__}")
-    return _DESCRIPTORS[name](**kwargs)
+    spec = dict(spec)
+    if "device" in inspect.signature(DESCRIPTORS.resolve(spec)[0]).parameters:
+        spec.setdefault("device", device)
+    return DESCRIPTORS.build(spec)

@@ -78,8 +78,8 @@ class _KorniaFeatures(FeatureMethod):
             kp, sc, desc = kp[ok], sc[ok], desc[ok]
         return Features.sorted(kp, sc, np.ascontiguousarray(desc.T, np.float32), self.max_keypoints)
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"weights": self.weights, "weights_sha1": self._weights_sha1}
+    def identity_extra(self) -> dict[str, Any]:
+        return {"weights_sha1": self._weights_sha1}
 
 
 @register_features("disk")
@@ -115,9 +115,6 @@ class DiskFeatures(_KorniaFeatures):
         f = self.model(x, n=None, window_size=self.window_size, score_threshold=self.score_threshold,
                        pad_if_not_divisible=True)[0]  # fmt: skip
         return f.keypoints, f.detection_scores, f.descriptors
-
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"window_size": self.window_size, "score_threshold": self.score_threshold}
 
 
 @register_features("aliked")
@@ -160,12 +157,9 @@ class AlikedFeatures(_KorniaFeatures):
         f = self.model(x)[0]
         return f.keypoints, f.keypoint_scores, f.descriptors
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {
-            "model_name": self.model_name,
-            "detection_threshold": self.detection_threshold,
-            "nms_radius": self.nms_radius,
-        }
+    def identity_value(self, name: str, value: Any) -> Any:
+        # the architecture the weights implied when none was given
+        return self.model_name if name == "model_name" else super().identity_value(name, value)
 
 
 @register_features("xfeat")
@@ -196,9 +190,6 @@ class XFeatFeatures(_KorniaFeatures):
     def _candidates(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         f = self.model.detectAndCompute(x, top_k=_ALL)[0]
         return f["keypoints"], f["scores"], f["descriptors"]
-
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {"detection_threshold": self.detection_threshold}
 
 
 def _keynet_weights(upright: bool) -> dict[str, list[str]]:
@@ -251,9 +242,5 @@ class KeyNetAffNetHardNetFeatures(FeatureMethod):
         kp, sc, desc = (t.float().cpu().numpy() for t in (kp, sc, desc))
         return Features.sorted(kp, sc, np.ascontiguousarray(desc.T, np.float32), self.max_keypoints)
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {
-            "upright": self.upright,
-            "scale_laf": self.scale_laf,
-            "weights_sha1": self._weights_sha1,
-        }
+    def identity_extra(self) -> dict[str, Any]:
+        return {"weights_sha1": self._weights_sha1}

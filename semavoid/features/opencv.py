@@ -80,14 +80,6 @@ class SiftFeatures(_OpenCVFeatures):
             f.descriptors = np.sqrt(d).astype(np.float32)
         return f
 
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {
-            "contrast_threshold": self.contrast_threshold,
-            "edge_threshold": self.edge_threshold,
-            "sigma": self.sigma,
-            "root_sift": self.root_sift,
-        }
-
 
 @register_features("orb")
 class OrbFeatures(_OpenCVFeatures):
@@ -114,13 +106,6 @@ class OrbFeatures(_OpenCVFeatures):
             nlevels=self.n_levels,
             fastThreshold=self.fast_threshold,
         )
-
-    def identity(self) -> dict[str, Any]:
-        return super().identity() | {
-            "scale_factor": self.scale_factor,
-            "n_levels": self.n_levels,
-            "fast_threshold": self.fast_threshold,
-        }
 
 
 def sift_descriptors(image: np.ndarray, keypoints: np.ndarray, size: float = 12.0) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, DataError
+from ..identity import Identified
 from ..masks.base import MaskSource, dilate_mask, on_mask
 from .base import FeatureMethod, Features
 
@@ -37,7 +38,7 @@ ORACLE_TAG = "(oracle)"
 Extractor = Callable[[np.ndarray, Mapping[str, Any]], Features]
 
 
-class GroundTruthMasker:
+class GroundTruthMasker(Identified):
     """The benchmark record's own class mask (``record["mask"]``: bool ``(H,W)`` or a callable returning it): an
     *oracle* segmentation network, exact where a real one errs.
 
@@ -59,14 +60,10 @@ class GroundTruthMasker:
             )
         m = record["mask"]
         m = m() if callable(m) else m
-        return dilate_mask(np.asarray(m, bool), self.dilate)
-
-    def identity(self) -> dict[str, Any]:
-        """The per-image masks are in the cache's source key; here only the margin."""
-        return {"masks": "gt", "dilate": self.dilate}
+        return dilate_mask(np.asarray(m, bool), self.dilate)  # the per-image masks are in the cache's source key
 
 
-class SemanticFilter:
+class SemanticFilter(Identified):
     """``method`` whose keypoints avoid the masker's pixels.
 
     Args:
@@ -107,8 +104,10 @@ class SemanticFilter:
         )
 
     def identity(self) -> dict[str, Any]:
-        """The wrapped method's identity plus the mode and what decides the masks (for the feature cache)."""
-        return self.method.identity() | {"semantic_filter": {"mode": self.mode, "masks": self.masker.identity()}}
+        """The wrapped method's identity plus, under ``semantic_filter``, this filter's own (derived from its
+        constructor: the masker's identity and the mode), for the feature cache."""
+        own = super().identity()
+        return own.pop("method") | {"semantic_filter": own}
 
 
 class PlainExtractor:
@@ -121,4 +120,5 @@ class PlainExtractor:
         return self.method.extract(image)
 
     def identity(self) -> dict[str, Any]:
+        """The method's identity: the adapter adds nothing to the features."""
         return self.method.identity()

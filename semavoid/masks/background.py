@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, DataError
-from .base import MaskSource
+from ..identity import identity_of
+from .base import MaskSource, register_mask_source
 
 __all__ = ["BackgroundMaskSource", "clean_foreground", "METHODS"]
 
@@ -36,6 +37,7 @@ def clean_foreground(raw: np.ndarray, open_px: int = 1, close_px: int = 4, min_a
     return m.astype(bool)
 
 
+@register_mask_source("background")
 class BackgroundMaskSource(MaskSource):
     """Foreground of a static-camera frame against a background model fitted on frames of the same video.
 
@@ -131,18 +133,6 @@ class BackgroundMaskSource(MaskSource):
         raw = self.raw_change(np.asarray(record["image"]))
         return clean_foreground(raw, self.open_px, self.close_px, self.min_area)
 
-    def identity(self) -> dict[str, Any]:
-        """The base identity plus every setting of the subtraction and a digest of the fitted background image."""
-        import hashlib
-
-        return super().identity() | {
-            "class_name": self._class,
-            "method": self.method,
-            "threshold": self.threshold,
-            "blur": self.blur,
-            "open_px": self.open_px,
-            "close_px": self.close_px,
-            "min_area": self.min_area,
-            "shape": list(self.shape),
-            "background_sha1": hashlib.sha1(np.ascontiguousarray(self.background).tobytes()).hexdigest(),
-        }
+    def identity_extra(self) -> dict[str, Any]:
+        """A digest of the fitted background image (the frames' digest is the ``frames`` argument's)."""
+        return {"background": identity_of(self.background)}

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -12,8 +12,12 @@ import torch
 import torch.nn.functional as F
 
 from ..errors import ConfigError
+from ..identity import Identified
+from ..registry import Registry
 
-__all__ = ["MaskSource", "dilate_mask", "on_mask", "pixel_of"]
+__all__ = [
+    "MaskSource", "MASK_SOURCES", "register_mask_source", "build_mask_source", "dilate_mask", "on_mask", "pixel_of",
+]  # fmt: skip
 
 
 def _disc(pixels: int) -> np.ndarray:
@@ -56,13 +60,14 @@ def on_mask(keypoints: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.asarray(mask, bool)[y, x]
 
 
-class MaskSource(ABC):
+class MaskSource(Identified, ABC):
     """Where class masks come from. Nothing downstream knows which source made a mask.
 
     A source knows its class names and validates ``avoid`` against them at construction (unknown names fail with
     the valid list). ``source(record)`` returns the union of the avoided classes as bool ``(H,W)`` at image
     resolution, optionally dilated by ``dilate`` pixels. ``avoid=[]`` gives all-False masks (plain distillation).
-    :meth:`identity` names everything that decides the masks; a subclass adds its own settings to it.
+    :meth:`identity` names everything that decides the masks: it is derived from the constructor's arguments
+    (:class:`~semavoid.identity.Identified`), so a subclass writes none.
 
     Args:
         avoid: class names to avoid.
@@ -96,11 +101,22 @@ class MaskSource(ABC):
             return np.zeros((int(record["height"]), int(record["width"])), bool)
         return dilate_mask(self.class_mask(record), self.dilate)
 
-    def identity(self) -> dict[str, Any]:
-        """What decides this source's masks, as JSON-able values: the ``+SN`` feature cache is keyed on it, so a
-        source with another model, weights, threshold, label mapping or annotation file never reuses features.
+    def identity_value(self, name: str, value: Any) -> Any:
+        """``avoid`` as validated (a name or a list with repeats is the same source); other arguments as given."""
+        return list(self.avoid) if name == "avoid" else super().identity_value(name, value)
 
-        Subclasses extend it (``super().identity() | {...}``) with every setting that changes a mask.
-        """
-        cls = type(self)
-        return {"class": f"{cls.__module__}.{cls.__qualname__}", "avoid": list(self.avoid), "dilate": self.dilate}
+
+# entry-point group ``semavoid.masks``
+MASK_SOURCES: Registry[type[MaskSource]] = Registry("mask source", MaskSource, group="semavoid.masks")
+S = TypeVar("S", bound=type[MaskSource])
+
+
+def register_mask_source(name: str) -> Callable[[S], S]:
+    """Class decorator: make a :class:`MaskSource` subclass buildable as ``{name: <name>, ...}``."""
+    return MASK_SOURCES.register(name)
+
+
+def build_mask_source(spec: Mapping[str, Any]) -> MaskSource:
+    """Make a mask source from ``{name: <registered name> | _target_: <class>, **options}`` (unknown options fail
+    with the valid list)."""
+    return MASK_SOURCES.build(spec)

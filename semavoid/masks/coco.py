@@ -14,7 +14,7 @@ from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 
 from ..errors import DataError, MissingResourceError
-from .base import MaskSource
+from .base import MaskSource, register_mask_source
 
 __all__ = ["CocoMaskSource"]
 
@@ -45,6 +45,7 @@ def load_instances(path: Path) -> tuple[dict, tuple[int, int]]:
     return data, (st.st_size, st.st_mtime_ns)
 
 
+@register_mask_source("coco")
 class CocoMaskSource(MaskSource):
     """The union of the avoided categories' instance masks, from a COCO instances json.
 
@@ -99,17 +100,16 @@ class CocoMaskSource(MaskSource):
     def class_names(self) -> tuple[str, ...]:
         return self._names
 
-    def identity(self) -> dict[str, Any]:
-        """The base identity plus the annotation file (path, and its size and mtime when it was read: an edit in
-        place is another source), the avoided category ids and ``include_crowd``."""
+    def identity_value(self, name: str, value: Any) -> Any:
+        """``annotations`` as an absolute path."""
+        return str(self.annotations.resolve()) if name == "annotations" else super().identity_value(name, value)
+
+    def identity_extra(self) -> dict[str, Any]:
+        """The annotation file's size and mtime when it was read (an edit in place is another source) and the
+        avoided category ids."""
         size, mtime_ns = self.file_stamp
-        return super().identity() | {
-            "annotations": str(self.annotations.resolve()),
-            "annotations_size": size,
-            "annotations_mtime_ns": mtime_ns,
-            "classes": {a: self._cat_ids[a] for a in self.avoid},
-            "include_crowd": self.include_crowd,
-        }
+        classes = {a: self._cat_ids[a] for a in self.avoid}
+        return {"annotations_size": size, "annotations_mtime_ns": mtime_ns, "classes": classes}
 
     def records(self) -> list[dict]:
         """The record of every image in the json, sorted by image id."""

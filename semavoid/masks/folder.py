@@ -10,11 +10,12 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, DataError, MissingResourceError
-from .base import MaskSource
+from .base import MaskSource, register_mask_source
 
 __all__ = ["FolderMaskSource"]
 
 
+@register_mask_source("folder")
 class FolderMaskSource(MaskSource):
     """Label images ``root/<image stem>.png``: single-channel, each class one pixel value.
 
@@ -38,12 +39,9 @@ class FolderMaskSource(MaskSource):
     def class_names(self) -> tuple[str, ...]:
         return tuple(self._classes)
 
-    def identity(self) -> dict[str, Any]:
-        """The base identity plus the folder and the pixel value of each avoided class."""
-        return super().identity() | {
-            "root": str(self.root.resolve()),
-            "classes": {a: self._classes[a] for a in self.avoid},
-        }
+    def identity_value(self, name: str, value: Any) -> Any:
+        """``root`` as an absolute path (the same folder however it was named)."""
+        return str(self.root.resolve()) if name == "root" else super().identity_value(name, value)
 
     def path_for(self, record: Mapping[str, Any]) -> Path:
         """The label file of ``record`` (by the stem of ``record["name"]``)."""

@@ -24,7 +24,7 @@ from torch import nn
 
 from ..errors import ConfigError, DataError
 from ..io.weights import read_weights, state_sha1
-from .base import MaskSource
+from .base import MaskSource, register_mask_source
 
 __all__ = ["SegNetMaskSource", "LiteSegNet"]
 
@@ -64,6 +64,7 @@ class LiteSegNet(nn.Module):
         return out16 + self.head8(f8)
 
 
+@register_mask_source("segnet")
 class SegNetMaskSource(MaskSource):
     """Class masks from a segmentation network run on the record's image.
 
@@ -115,19 +116,16 @@ class SegNetMaskSource(MaskSource):
         else:
             raise ConfigError(f"backend must be 'ultralytics' or 'torch', got {backend!r}")
         super().__init__(avoid, dilate)
-        if backend == "torch":  # the weights as loaded, before anything runs
-            self._torch_identity = {
-                "model": f"{type(self.net).__module__}.{type(self.net).__qualname__}",
-                "weights_sha1": state_sha1(self.net),
-            }
+        # the weights as loaded, before anything runs (an ultralytics predictor may fuse the layers)
+        self._weights_sha1 = self.net.weights_sha1 if backend == "ultralytics" else state_sha1(self.net)
 
-    def identity(self) -> dict[str, Any]:
-        """The base identity plus the back-end, the model and its weights' digest, the channel (torch) or class id
-        (ultralytics) of each avoided class and, for ultralytics, the confidence threshold."""
-        if self.backend == "ultralytics":
-            return super().identity() | {"backend": self.backend, **self.net.identity(self.avoid)}
-        classes = {a: self._labels.index(a) for a in self.avoid}
-        return super().identity() | {"backend": self.backend, **self._torch_identity, "classes": classes}
+    def identity_extra(self) -> dict[str, Any]:
+        """The network's class, its weights' digest and the channel (torch) or class id (ultralytics) of each
+        avoided class."""
+        ultralytics = self.backend == "ultralytics"
+        classes = {a: self.net.ids[a] if ultralytics else self._labels.index(a) for a in self.avoid}
+        net = f"{type(self.net).__module__}.{type(self.net).__qualname__}"
+        return {"network": net, "weights_sha1": self._weights_sha1, "classes": classes}
 
     @property
     def class_names(self) -> tuple[str, ...]:

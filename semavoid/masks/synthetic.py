@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import MaskSource
+from .base import MaskSource, register_mask_source
 
 __all__ = ["SyntheticMaskSource", "SYNTHETIC_CLASSES"]
 
@@ -15,6 +15,7 @@ __all__ = ["SyntheticMaskSource", "SYNTHETIC_CLASSES"]
 SYNTHETIC_CLASSES: tuple[str, ...] = ("person", "car")
 
 
+@register_mask_source("synthetic")
 class SyntheticMaskSource(MaskSource):
     """Masks from ``record["labels"]`` (uint8 ``(H,W)``, 0 = background, i = ``SYNTHETIC_CLASSES[i-1]``)."""
 
@@ -22,9 +23,9 @@ class SyntheticMaskSource(MaskSource):
     def class_names(self) -> tuple[str, ...]:
         return SYNTHETIC_CLASSES
 
-    def identity(self) -> dict[str, Any]:
-        """The base identity plus the label of each avoided class."""
-        return super().identity() | {"classes": {a: SYNTHETIC_CLASSES.index(a) + 1 for a in self.avoid}}
+    def identity_extra(self) -> dict[str, Any]:
+        """The label of each avoided class."""
+        return {"classes": {a: SYNTHETIC_CLASSES.index(a) + 1 for a in self.avoid}}
 
     def class_mask(self, record: Mapping[str, Any]) -> np.ndarray:
         ids = [SYNTHETIC_CLASSES.index(a) + 1 for a in self.avoid]

@@ -119,15 +119,6 @@ class YoloSegmenter:
         self.model, self.confidence, self.device = model, float(confidence), device
         self.weights_sha1 = _weights_digest(self.net, model)  # as loaded: before a predictor may fuse the layers
 
-    def identity(self, avoid: tuple[str, ...]) -> dict[str, Any]:
-        """What decides the masks of ``avoid``: the model name, its weights' digest, the threshold and class ids."""
-        return {
-            "model": self.model,
-            "weights_sha1": self.weights_sha1,
-            "confidence": self.confidence,
-            "classes": {a: self.ids[a] for a in avoid},
-        }
-
     def __call__(self, image: np.ndarray, avoid: tuple[str, ...]) -> np.ndarray:
         """``image`` ``(H,W,3)`` uint8 RGB -> bool ``(H,W)``: the union of every instance of ``avoid``."""
         h, w = image.shape[:2]
