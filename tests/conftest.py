@@ -107,3 +107,10 @@ def compose_eval(overrides: list[str], output_dir: str):
     """The ``semavoid-eval`` config as the CLI composes it, with a fixed output dir."""
     with initialize_config_module("semavoid.conf", version_base="1.3"):
         return compose("eval", overrides=[*overrides, f"paths.output_dir={output_dir}"])
+
+
+def compose_command(config_name: str, overrides: list[str]):
+    """The config of a single-purpose command (``export``, ``paper_table``, ``footage``) as its CLI composes it
+    (the command's module must be imported: it stores the schema the config is composed on)."""
+    with initialize_config_module("semavoid.conf", version_base="1.3"):
+        return compose(config_name, overrides=overrides)

@@ -183,11 +183,18 @@ def test_detect_and_export_clis(images, tmp_path):
         ["detector=demo-student", f"input={tmp_path}/nothing", f"output={out}"], tmp_path, exe="semavoid-detect"
     )
     assert r.returncode == 2 and r.stderr.startswith("semavoid-detect: error: input not found")
-    r = run_cli(["export", "checkpoint=demo-student", f"out={tmp_path / 'e' / 's'}", "onnx=false"], tmp_path)
+    before = set(tmp_path.iterdir())
+    r = run_cli(["checkpoint=demo-student", f"out={tmp_path / 'e' / 's'}", "onnx=false"], tmp_path,
+                exe="semavoid-export")  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
-    assert (tmp_path / "e" / "s.safetensors").is_file()
-    r = run_cli(["export", "checkpoint=demo-student", "outt=x"], tmp_path)
-    assert r.returncode == 2 and "valid keys" in r.stderr
+    assert (tmp_path / "e" / "s.safetensors").is_file() and json.loads(r.stdout)["spec"]["name"] == "tiny_cnn"
+    assert set(tmp_path.iterdir()) - before == {tmp_path / "e"}  # no Hydra output folder, no log file
+    r = run_cli(["export", "checkpoint=demo-student", "outt=x"], tmp_path)  # the spelling before semavoid-export
+    assert r.returncode == 1 and "Key 'outt' not in 'ExportConfig'" in r.stderr
+    r = run_cli(["checkpoint=demo-student"], tmp_path, exe="semavoid-export")
+    assert r.returncode == 2 and r.stderr.startswith("semavoid-export: error: set out=...")
+    r = run_cli(["--help"], tmp_path, exe="semavoid-export")
+    assert all(f"\n{key}: " in r.stdout for key in ("checkpoint", "out", "onnx", "detector", "height", "width"))
 
 
 def test_load_detector_takes_the_student_of_a_training_checkpoint(tmp_path, tiny_datamodule):

@@ -1,19 +1,25 @@
-"""semavoid.eval.footage: the teacher-vs-student animation of a video run's held-out frames and the one-photo check,
-on a run directory the test writes (held-out frames, masks, an exported student, the run's Hydra config)."""
+"""semavoid-footage (semavoid.eval.footage): the teacher-vs-student animation of a video run's held-out frames and
+the one-photo check, on a run directory the test writes (held-out frames, masks, an exported student, the run's
+Hydra config)."""
 
 from __future__ import annotations
 
 import json
+import subprocess
 
 import cv2
 import numpy as np
 import pytest
 import torch
 
+from semavoid.cli.common import options
+from semavoid.cli.footage import FootageConfig, footage
 from semavoid.detectors import build_detector
-from semavoid.errors import MissingResourceError
-from semavoid.eval.footage import comparison_frame, main, photo_avoidance, run_teacher, write_animation
+from semavoid.errors import ConfigError, MissingResourceError
+from semavoid.eval.footage import comparison_frame, photo_avoidance, run_teacher, write_animation
 from semavoid.io.weights import spec_sidecar
+
+from .conftest import compose_command
 
 skdata = pytest.importorskip("skimage.data")
 
@@ -28,6 +34,11 @@ def _disk_mask(h: int = 64, w: int = 96) -> np.ndarray:
     mask = np.zeros((h, w), np.uint8)
     cv2.circle(mask, (w // 3, h // 2), h // 4, 1, -1)
     return mask.astype(bool)
+
+
+def main(*overrides: str) -> dict:
+    """``semavoid-footage OVERRIDES`` in this process: the config composed as the command does, then run."""
+    return footage(options(compose_command("footage", list(overrides)), FootageConfig, "run=..."))
 
 
 def _detector(seed: int):
@@ -89,7 +100,7 @@ def test_run_teacher_follows_the_runs_config(run_dir, tmp_path):
     assert run_teacher(tmp_path).width == 16  # no Hydra config: the shipped demo teacher
 
 
-def test_main_writes_the_animation_and_the_photo_report(run_dir, tmp_path, capsys):
+def test_main_writes_the_animation_and_the_photo_report(run_dir, tmp_path):
     photo = tmp_path / "portrait.png"
     image, mask = _photo(128, 128), _disk_mask(128, 128)
     cv2.imwrite(str(photo), image[..., ::-1])
@@ -104,9 +115,8 @@ def test_main_writes_the_animation_and_the_photo_report(run_dir, tmp_path, capsy
     annotations = tmp_path / "portrait_person.json"
     annotations.write_text(json.dumps(coco))
     out = tmp_path / "figures"
-    main([str(run_dir), "--out", str(out), "--every", "1", "--width", "64", "--k", "10", "--photo", str(photo),
-          "--annotations", str(annotations)])  # fmt: skip
-    report = json.loads(capsys.readouterr().out)
+    report = main(f"run={run_dir}", f"out={out}", "every=1", "width=64", "k=10", f"photo={photo}",
+                  f"annotations={annotations}")  # fmt: skip
     assert report["frames"] == 3 and (out / "pedestrians.gif").stat().st_size == report["bytes"] > 0
     assert report["photo"]["mask_fraction"] == pytest.approx(mask.mean(), abs=0.02)
     assert set(report["photo"]["side_128"]) >= {"teacher_on_mask@16", "student_on_mask@64", "kept@256"}
@@ -115,10 +125,23 @@ def test_main_writes_the_animation_and_the_photo_report(run_dir, tmp_path, capsy
 
 def test_main_names_what_is_missing(run_dir, tmp_path):
     with pytest.raises(MissingResourceError, match="no student.pt"):
-        main([str(tmp_path)])
+        main(f"run={tmp_path}")
     for p in (run_dir / "video_frames" / "test" / "images").glob("*.png"):
         p.unlink()
     with pytest.raises(MissingResourceError, match="no held-out frames"):
-        main([str(run_dir)])
-    with pytest.raises(SystemExit):  # argparse: --photo without its annotations
-        main([str(run_dir), "--photo", str(tmp_path / "p.png")])
+        main(f"run={run_dir}")
+    with pytest.raises(ConfigError, match="photo and annotations go together"):
+        main(f"run={run_dir}", f"photo={tmp_path / 'p.png'}")
+    with pytest.raises(ConfigError, match=r"set run=\.\.\."):
+        main()
+
+
+def test_the_command_reports_one_line_and_lists_its_options(tmp_path):
+    run = subprocess.run(["semavoid-footage", f"run={tmp_path}"], capture_output=True, text=True)
+    expected = (
+        f"semavoid-footage: error: no student.pt in {tmp_path} (the run directory of semavoid +recipe=pedestrians)"
+    )
+    assert run.returncode == 2 and run.stderr == expected + "\n"
+    helped = subprocess.run(["semavoid-footage", "--help"], capture_output=True, text=True)
+    assert helped.returncode == 0 and "semavoid-footage run=outputs/pedestrians/RUN" in helped.stdout
+    assert all(f"\n{key}: " in helped.stdout for key in ("run", "out", "name", "every", "width", "k", "photo"))

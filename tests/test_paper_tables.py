@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 import tomllib
 
-from semavoid.cli.paper_table import main
-from semavoid.errors import ConfigError, MissingResourceError
+from semavoid.cli.common import options
+from semavoid.cli.paper_table import PaperTableConfig, print_table
+from semavoid.errors import ConfigError, MissingResourceError, SemavoidError
 from semavoid.eval.bench_relpose import RelPoseConfig, run_relpose
 from semavoid.eval.cache import FeatureCache
 from semavoid.eval.paper_report import average_rank, paper_table, read_results
@@ -27,7 +29,7 @@ from semavoid.eval.paper_tables import (
 from semavoid.eval.registry import get_benchmark
 from semavoid.eval.report import write_result
 
-from .conftest import compose_eval
+from .conftest import compose_command, compose_eval
 from .eval_fixtures import write_hpatches
 from .test_relpose import StubExtractor, scene
 from .test_relpose_groups import write_imc_scene, write_tum_sequence
@@ -97,6 +99,11 @@ def test_hpatches_table_from_a_semavoid_eval_run(tmp_path):
     assert "No semavoid result for: ALIKED, DISK, SuperPoint, XFeat, Misanthrope, Misanthrope_s" in text
 
 
+def table(*overrides: str) -> str:
+    """``semavoid-paper-table OVERRIDES`` in this process: the config composed as the command does, then run."""
+    return print_table(options(compose_command("paper_table", list(overrides)), PaperTableConfig, "table=..."))
+
+
 def _relpose_run(tmp_path: Path, label: str, conf: RelPoseConfig, cam_of: dict | None = None) -> Path:
     """The output folder of a real relpose run for ``label`` (stub features, ``write_result`` as semavoid-eval)."""
     X, cams = scene(4)
@@ -110,7 +117,7 @@ def test_imc_and_wildslam_tables_from_relpose_runs(tmp_path, capsys):
     write_imc_scene(tmp_path / "imc", "british_museum", cams, [0, 1, 2])
     run = _relpose_run(tmp_path, "Misanthrope", RelPoseConfig(root=str(tmp_path / "imc"), imc_pairs="all"))
     dedode = _write(tmp_path / "dedode", {"DeDoDe": {"benchmark": "relpose", "acc@10/british_museum": 0.5}})
-    main(["imc", str(run), str(dedode)])
+    table("table=imc", f"results=[{run},{dedode}]")
     text = capsys.readouterr().out
     assert _row(text, "Misanthrope").startswith("| Misanthrope | 83.25 | 100.00 | 78.08 | – |")
     assert _row(text, "Misanthrope").endswith("| 1.89 | 1.00 |")  # ranked first on the scene present
@@ -121,7 +128,7 @@ def test_imc_and_wildslam_tables_from_relpose_runs(tmp_path, capsys):
                          trajectory=str(tmp_path / "crowd" / "groundtruth.txt"), gap=1, min_baseline=0.0)  # fmt: skip
     run = _relpose_run(tmp_path, "misanthrope", conf, cam_of)
     flat = json.loads((run / "results.json").read_text())
-    main(["table5", str(run), "--output", str(tmp_path / "t5.md")])
+    table("table=table5", f"results={run}", f"output={tmp_path / 't5.md'}")
     text = capsys.readouterr().out
     acc = "39.94 | 66.67 | 87.21 | 66.67 | 91.45 | 66.67"  # 2 of the 3 pairs right: the last frame's pose is off
     assert _row(text, "Misanthrope") == f"| Misanthrope | 0.42 | {flat['mre']:.2f} | 1.21 | {flat['mte']:.2f} | {acc} |"
@@ -138,14 +145,14 @@ def test_privacy_and_avoidance_tables(tmp_path, capsys):
         "DeDoDe+SN": {"benchmark": "privacy", "reid_gt_rank5_inversion@hkt": 9.0},
     }  # fmt: skip
     folder = _write(tmp_path / "priv", priv)
-    main(["yolo", str(folder)])
+    table("table=yolo", f"results={folder}")
     text = capsys.readouterr().out
     assert (
         _row(text, "Precision")
         == "| Precision | 59.75 | 60.00 | 47.98 | 40.00 | 8.86 | 10.00 | 57.98 | – | 47.28 | – |"
     )
     assert _row(text, "Recall").endswith("| 58.68 | 50.00 |")
-    main(["table2", str(folder)])
+    table("table=table2", f"results={folder}")
     gt, yolo = capsys.readouterr().out.split("YOLO bounding boxes")
     assert _row(gt, "Original").startswith("| Original | 61.89 | 61.00 |")
     assert _row(gt, "DeDoDe").startswith("| DeDoDe | 28.25 | 30.00 |")
@@ -153,7 +160,7 @@ def test_privacy_and_avoidance_tables(tmp_path, capsys):
     assert _row(yolo, "Misanthrope").endswith("| 24.02 | 20.00 |")
     avoid = {"DeDoDe": {"benchmark": "avoidance", "on_mask@1000": 0.151},
              "Misanthrope": {"benchmark": "avoidance", "on_mask@1000": 0.025, "count_on_mask@1000": 25.0}}  # fmt: skip
-    main(["fig2", str(_write(tmp_path / "avoid", avoid))])
+    table("table=fig2", f"results={_write(tmp_path / 'avoid', avoid)}")
     text = capsys.readouterr().out
     assert (
         _row(text, "1000") == "| 1000 | > 5x Misanthrope | 15.10 | 2-3 | 2.50 | above Misanthrope | – | ~30 | 25.00 |"
@@ -173,21 +180,22 @@ def test_an_oracle_sn_row_is_never_the_papers_without_saying_so():
     assert "Oracle rows" not in text and "| 2.00 |" in _row(text, "DeDoDe+SN")
 
 
-def test_errors_are_one_line(tmp_path, capsys):
+def test_errors_name_what_is_wrong(tmp_path):
     folder = _write(tmp_path / "hp", {"SIFT": {"benchmark": "hpatches", "mma@1": 0.5}})
-    for argv, message in [
-        (["table9", str(folder)], "unknown table 'table9'"),
-        (["imc", str(folder)], r"Table 4 needs relpose results \(semavoid-eval \+benchmark=imc2021_paper\)"),
-        (["hpatches", str(tmp_path / "none")], "no comparison.json or results.json"),
-        (["hpatches", str(folder), "--method", "SIFT"], "--method takes PAPER=LABEL"),
-        (["hpatches", str(folder), "--method", "Sift=SIFT"], r"unknown paper method\(s\) \['Sift'\]"),
-        (["hpatches", str(folder), "--method", "DeDoDe=ORB"], r"no results for \['ORB'\]"),
-        (["hpatches", str(folder), str(folder)], "'SIFT' is in two of the results"),
+    for overrides, message in [
+        (["table=table9", f"results={folder}"], "unknown table 'table9'"),
+        (
+            ["table=imc", f"results={folder}"],
+            r"Table 4 needs relpose results \(semavoid-eval \+benchmark=imc2021_paper\)",
+        ),
+        (["table=hpatches", f"results={tmp_path / 'none'}"], "no comparison.json or results.json"),
+        (["table=hpatches", f"results={folder}", "+methods.Sift=SIFT"], r"unknown paper method\(s\) \['Sift'\]"),
+        (["table=hpatches", f"results={folder}", "+methods.DeDoDe=ORB"], r"no results for \['ORB'\]"),
+        (["table=hpatches", f"results=[{folder},{folder}]"], "'SIFT' is in two of the results"),
+        (["table=hpatches"], r"set results=\.\.\."),
     ]:
-        with pytest.raises(SystemExit) as exit_:
-            main(argv)
-        err = capsys.readouterr().err
-        assert exit_.value.code == 2 and re.search(message, err) and err.count("\n") == 1, (argv, err)
+        with pytest.raises(SemavoidError, match=message):
+            table(*overrides)
     with pytest.raises(MissingResourceError):
         read_results(tmp_path / "none")
     with pytest.raises(ConfigError, match="valid: "):
@@ -195,6 +203,19 @@ def test_errors_are_one_line(tmp_path, capsys):
     assert sorted(PAPER_TABLES) == ["fig2", "table1", "table2", "table3", "table4", "table5"]
 
 
+def test_the_command_reports_one_line_and_lists_its_options(tmp_path):
+    run = subprocess.run(
+        ["semavoid-paper-table", "table=table9", f"results={tmp_path}"], capture_output=True, text=True
+    )
+    assert run.returncode == 2 and run.stderr.startswith("semavoid-paper-table: error: unknown table 'table9'")
+    assert run.stderr.count("\n") == 1 and not list(tmp_path.iterdir())  # no Hydra output folder, no log file
+    helped = subprocess.run(["semavoid-paper-table", "--help"], capture_output=True, text=True)
+    assert helped.returncode == 0
+    assert all(f"\n{key}: " in helped.stdout for key in ("table", "results", "methods", "output"))
+
+
 def test_the_console_script_is_declared():
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts["semavoid-paper-table"] == "semavoid.cli.paper_table:main"
+    assert scripts["semavoid-export"] == "semavoid.cli.export:main"
+    assert scripts["semavoid-footage"] == "semavoid.cli.footage:main"

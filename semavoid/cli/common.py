@@ -1,14 +1,20 @@
-"""What every semavoid command shares: one-line error reports (and, re-exported, the config helpers)."""
+"""What every semavoid command shares: one-line error reports, the typed options of a command (and, re-exported,
+the config helpers)."""
 
 from __future__ import annotations
 
 import sys
+from typing import Any, TypeVar
+
+from omegaconf import DictConfig, OmegaConf
 
 from ..config import instantiate_config
-from ..errors import SemavoidError
+from ..errors import ConfigError, SemavoidError
 from ..utils import ensure_writable
 
-__all__ = ["ensure_writable", "instantiate_config", "one_line", "report_and_exit"]
+__all__ = ["ensure_writable", "instantiate_config", "one_line", "options", "report_and_exit"]
+
+T = TypeVar("T")
 
 
 def one_line(exc: BaseException) -> str:
@@ -24,3 +30,15 @@ def report_and_exit(prog: str, exc: SemavoidError) -> None:
     """Print ``<prog>: error: <message>`` (no traceback wall: our errors say what is wrong) and exit with 2."""
     print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
     sys.exit(2)
+
+
+def options(cfg: DictConfig, schema: type[T], example: str) -> T:
+    """A command's composed config as its dataclass ``schema`` (Hydra already checked the keys and types against
+    the schema it was composed on); a value left ``???`` is a :class:`ConfigError` naming it, with ``example``."""
+    missing = [str(k) for k in cfg if OmegaConf.is_missing(cfg, str(k))]
+    if missing:
+        raise ConfigError(f"set {', '.join(f'{k}=...' for k in missing)} (e.g. {example})")
+    obj: Any = OmegaConf.to_object(cfg)
+    if not isinstance(obj, schema):
+        raise TypeError(f"the config was not composed on {schema.__name__}")
+    return obj

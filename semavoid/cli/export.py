@@ -1,4 +1,4 @@
-"""``semavoid export checkpoint=PATH out=PATH [onnx=true]``: a trained student as plain weights and ONNX."""
+"""``semavoid-export checkpoint=PATH out=PATH [onnx=false]``: a trained student as plain weights and ONNX."""
 
 from __future__ import annotations
 
@@ -7,36 +7,50 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from omegaconf import OmegaConf
+import hydra
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
 
 from ..detectors.export import export_onnx, export_state_dict, onnx_available
 from ..detectors.loading import load_detector
-from ..errors import ConfigError, MissingResourceError, SemavoidError
+from ..errors import MissingResourceError, SemavoidError
 from ..io.weights import read_weight_file
-from .common import ensure_writable, report_and_exit
+from .common import ensure_writable, options, report_and_exit
 
 __all__ = ["ExportConfig", "export", "main"]
+
+PROG = "semavoid-export"
 
 
 @dataclass
 class ExportConfig:
-    """Options of ``semavoid export``.
+    """Options of ``semavoid-export`` (the schema of ``conf/export.yaml``).
 
     Attributes:
         checkpoint: a DistillationModule checkpoint, an exported student (``.pth``/``.safetensors``) or a weight name.
         out: output path without suffix; ``.pth``, ``.safetensors``, ``.json`` (and ``.onnx``) are written.
         onnx: also export ONNX and check it with onnxruntime.
-        detector: the architecture when the file does not say: a name (``dedode_l``) or a JSON config
-            (``'{"name": "tiny_cnn", "width": 8}'``).
+        detector: the architecture when the file does not say: a name (``dedode_l``), a detector config
+            (``{name: tiny_cnn, width: 8}``) or the same as a JSON string.
         height, width: the ONNX parity-check size (rounded to the detector's stride).
     """
 
     checkpoint: str = "???"
     out: str = "???"
     onnx: bool = True
-    detector: str | None = None
+    detector: Any = None
     height: int = 64
     width: int = 96
+
+
+ConfigStore.instance().store(name="export_schema", node=ExportConfig)
+
+
+def _architecture(detector: Any) -> dict[str, Any] | None:
+    if detector is None or isinstance(detector, dict):
+        return detector
+    text = str(detector)
+    return json.loads(text) if text.lstrip().startswith("{") else {"name": text}
 
 
 def export(conf: ExportConfig) -> dict[str, Any]:
@@ -45,9 +59,7 @@ def export(conf: ExportConfig) -> dict[str, Any]:
         raise MissingResourceError(
             'onnx=true needs onnx and onnxruntime: pip install "semavoid[export]" (or onnx=false)'
         )
-    arch = None
-    if conf.detector:
-        arch = json.loads(conf.detector) if conf.detector.lstrip().startswith("{") else {"name": conf.detector}
+    arch = _architecture(conf.detector)
     det = load_detector(conf.checkpoint, detector=arch)
     path = Path(conf.checkpoint)
     # the architecture the detector was built from: the override, else what the file says, else its class
@@ -66,20 +78,19 @@ def _registered_name(det: Any) -> str:
     return next(name for name, cls in DETECTORS.items() if type(det) is cls)
 
 
-def main(argv: list[str]) -> None:
-    """Entry point of the ``export`` subcommand (``key=value`` arguments; unknown keys fail)."""
+@hydra.main(version_base="1.3", config_path="../conf", config_name="export")
+def _hydra_main(cfg: DictConfig) -> None:
     try:
-        bad = [a for a in argv if "=" not in a]
-        if bad:
-            raise ConfigError(
-                f"arguments are key=value, got {bad}; e.g. semavoid export checkpoint=last.ckpt out=student"
-            )
-        try:
-            merged = OmegaConf.merge(OmegaConf.structured(ExportConfig), OmegaConf.from_dotlist(argv))
-            conf: ExportConfig = OmegaConf.to_object(merged)  # type: ignore[assignment]
-        except Exception as exc:
-            valid = list(ExportConfig.__dataclass_fields__)
-            raise ConfigError(f"export: {str(exc).splitlines()[0]} (valid keys: {valid})") from None
+        conf = options(cfg, ExportConfig, "semavoid-export checkpoint=last.ckpt out=student")
         print(json.dumps(export(conf), indent=2))
     except SemavoidError as exc:
-        report_and_exit("semavoid export", exc)
+        report_and_exit(PROG, exc)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()

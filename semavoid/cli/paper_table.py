@@ -1,19 +1,24 @@
 """``semavoid-paper-table``: one of the paper's tables in its layout, the paper's numbers beside semavoid's.
 
-semavoid-paper-table hpatches OUT                 # OUT: a semavoid-eval output folder (comparison.json / results.json)
-semavoid-paper-table imc OUT OUT_S --method Misanthrope_s=misanthrope-scratch
+semavoid-paper-table table=hpatches results=OUT      # OUT: a semavoid-eval output folder (comparison.json ...)
+semavoid-paper-table table=imc 'results=[OUT,OUT_S]' +methods.Misanthrope_s=misanthrope-scratch
 """
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
 
 from ..errors import ConfigError, SemavoidError
 from ..eval.paper_report import paper_table, read_results, table_names
-from .common import report_and_exit
+from .common import options, report_and_exit
 
-__all__ = ["main"]
+__all__ = ["PaperTableConfig", "print_table", "main"]
 
 PROG = "semavoid-paper-table"
 TABLES = (
@@ -22,50 +27,54 @@ TABLES = (
 )
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=PROG,
-        description="Print one of the paper's tables (Markdown) with the paper's numbers beside semavoid's.",
-    )
-    p.add_argument("table", metavar="TABLE", help=TABLES)
-    p.add_argument("results", metavar="RESULTS_DIR", nargs="+", type=Path, help="semavoid-eval output folder(s)")
-    p.add_argument(
-        "--method",
-        action="append",
-        default=[],
-        metavar="PAPER=LABEL",
-        help="the semavoid label of a paper method whose names differ (repeatable)",
-    )
-    p.add_argument("--output", type=Path, help="also write the table to this file")
-    return p
+@dataclass
+class PaperTableConfig:
+    """Options of ``semavoid-paper-table`` (the schema of ``conf/paper_table.yaml``).
+
+    Attributes:
+        table: the table's name (:data:`TABLES`).
+        results: a ``semavoid-eval`` output folder (``comparison.json`` / ``results.json``) or a list of them.
+        methods: the semavoid label of each paper method whose name differs (``+methods.Misanthrope_s=misanthrope-s``).
+        output: also write the table to this file.
+    """
+
+    table: str = "???"
+    results: Any = "???"
+    methods: dict[str, str] = field(default_factory=dict)
+    output: str | None = None
 
 
-def _methods(pairs: list[str]) -> dict[str, str]:
-    out = {}
-    for pair in pairs:
-        paper, sep, label = pair.partition("=")
-        if not sep or not paper or not label:
-            raise ConfigError(f"--method takes PAPER=LABEL (e.g. Misanthrope_s=misanthrope-s), got {pair!r}")
-        out[paper] = label
-    return out
+ConfigStore.instance().store(name="paper_table_schema", node=PaperTableConfig)
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Console-script entry point (``argv``: the arguments, default ``sys.argv[1:]``)."""
-    args = _parser().parse_args(argv)
+def print_table(conf: PaperTableConfig) -> str:
+    """Print the table ``conf`` asks for (and write it to ``conf.output``); return its Markdown text."""
+    if conf.table not in table_names():
+        raise ConfigError(f"unknown table {conf.table!r}; valid: {TABLES}")
+    folders = [conf.results] if isinstance(conf.results, str) else list(conf.results)
+    text = paper_table(conf.table, read_results([Path(f) for f in folders]), dict(conf.methods))
+    if conf.output:
+        out = Path(conf.output)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(text)
+        except OSError as exc:
+            raise ConfigError(f"cannot write output={out}: {exc.strerror or exc}") from None
+    print(text, end="")
+    return text
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="paper_table")
+def _hydra_main(cfg: DictConfig) -> None:
     try:
-        if args.table not in table_names():
-            raise ConfigError(f"unknown table {args.table!r}; valid: {TABLES}")
-        text = paper_table(args.table, read_results(args.results), _methods(args.method))
-        if args.output:
-            try:
-                args.output.parent.mkdir(parents=True, exist_ok=True)
-                args.output.write_text(text)
-            except OSError as exc:
-                raise ConfigError(f"cannot write --output {args.output}: {exc.strerror or exc}") from None
+        print_table(options(cfg, PaperTableConfig, f"{PROG} table=hpatches results=OUT"))
     except SemavoidError as exc:
         report_and_exit(PROG, exc)
-    print(text, end="")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _hydra_main()
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""``semavoid``: train a student to avoid classes (``semavoid +recipe=demo``); ``semavoid export ...`` exports one."""
+"""``semavoid``: train a student to avoid classes (``semavoid +recipe=demo``); ``semavoid-export`` exports one."""
 
 from __future__ import annotations
 
@@ -30,11 +30,12 @@ def _hydra_main(cfg: DictConfig) -> float | None:
 
 
 def main() -> None:
-    """Console-script entry point (``semavoid export ...`` is the export subcommand)."""
+    """Console-script entry point; ``semavoid export ...``, the spelling before ``semavoid-export``, still exports."""
     if len(sys.argv) > 1 and sys.argv[1] == "export":
         from .export import main as export_main
 
-        export_main(sys.argv[2:])
+        del sys.argv[1]
+        export_main()
         return
     _hydra_main()
 

@@ -1,30 +1,28 @@
 """Figures of a run on video footage: a teacher-vs-student keypoint animation of the held-out frames, and the
 avoidance of both detectors on one photo with its class mask (the limit of a student trained on one scene).
 
-``python -m semavoid.eval.footage RUN_DIR --out docs/`` reads ``RUN_DIR/student.pt``, the run's teacher (its
-``.hydra/config.yaml``; the demo teacher when the run has none) and the held-out frames that ``data=video`` wrote
-(``RUN_DIR/video_frames/test``), and writes ``pedestrians.gif`` (or ``.mp4``).
+``semavoid-footage run=RUN_DIR out=docs/`` (:mod:`semavoid.cli.footage`) draws them from ``RUN_DIR/student.pt``, the
+run's teacher (:func:`run_teacher`) and the held-out frames that ``data=video`` wrote (:func:`held_out_frames`).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from ..detectors import build_detector, load_detector
+from ..detectors import build_detector
 from ..detectors.base import Detector
 from ..errors import DataError, MissingResourceError
 from ..keypoints import kept_fraction, on_mask_fraction, select_keypoints
 from ..viz import draw_keypoints, overlay_grid
 
-__all__ = ["comparison_frame", "write_animation", "photo_avoidance", "run_teacher", "main"]
+__all__ = ["comparison_frame", "write_animation", "photo_avoidance", "held_out_frames", "run_teacher", "photo_report"]
 
 DEMO_TEACHER = {"name": "tiny_cnn", "width": 16, "weights": "demo-teacher"}
 
@@ -85,7 +83,9 @@ def photo_avoidance(
     return out
 
 
-def _test_frames(run: Path, every: int, width: int) -> list[tuple[np.ndarray, np.ndarray]]:
+def held_out_frames(run: Path, every: int, width: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every ``every``-th held-out frame of a ``data=video`` run (``run/video_frames/test``) as ``(H,W,3)`` uint8 RGB
+    with its bool ``(H,W)`` mask, resized to ``width`` (H rounded to a multiple of 8)."""
     root = run / "video_frames" / "test"
     names = sorted((root / "images").glob("*.png"))[::every]
     if not names:
@@ -111,7 +111,7 @@ def run_teacher(run: Path) -> Detector:
     return build_detector(spec).eval()
 
 
-def _photo_report(teacher: Detector, student: Detector, photo: Path, annotations: Path, out: Path) -> dict:
+def photo_report(teacher: Detector, student: Detector, photo: Path, annotations: Path, out: Path) -> dict[str, Any]:
     """Avoidance on one photo with a COCO-format class mask, at its own size and with the shorter side at 256
     (the training scale); writes ``<out>/<photo stem>_keypoints.png``."""
     from ..masks.coco import CocoMaskSource
@@ -134,36 +134,3 @@ def _photo_report(teacher: Detector, student: Detector, photo: Path, annotations
     fig = comparison_frame(teacher, student, im, m, 64)
     cv2.imwrite(str(out / f"{photo.stem}_keypoints.png"), fig[..., ::-1])
     return report
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    """Command line: the animation of a data=video run's held-out frames, teacher vs the run's student."""
-    ap = argparse.ArgumentParser(prog="python -m semavoid.eval.footage", description=main.__doc__)
-    ap.add_argument("run", type=Path, help="the run directory (student.pt, video_frames/)")
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default: the run directory)")
-    ap.add_argument("--name", default="pedestrians.gif", help="file name; .gif, .webp or .mp4")
-    ap.add_argument("--every", type=int, default=2, help="use every n-th held-out frame")
-    ap.add_argument("--width", type=int, default=336, help="frame width in the animation (pixels)")
-    ap.add_argument("--k", type=int, default=100, help="keypoints drawn per frame")
-    ap.add_argument("--fps", type=float, default=5.0)
-    ap.add_argument("--photo", type=Path, default=None, help="also measure one photo (e.g. astronaut.png) ...")
-    ap.add_argument("--annotations", type=Path, default=None, help="... with its COCO-format person polygon")
-    args = ap.parse_args(argv)
-    if (args.photo is None) != (args.annotations is None):
-        ap.error("--photo and --annotations go together (the photo and its COCO-format person polygon)")
-    out = args.out or args.run
-    if not (args.run / "student.pt").is_file():
-        raise MissingResourceError(f"no student.pt in {args.run} (the run directory of semavoid +recipe=pedestrians)")
-    teacher, student = run_teacher(args.run), load_detector(args.run / "student.pt")
-    pairs = _test_frames(args.run, args.every, args.width)
-    path = write_animation(
-        [comparison_frame(teacher, student, im, m, args.k) for im, m in pairs], out / args.name, args.fps
-    )
-    report = {"animation": str(path), "frames": len(pairs), "bytes": path.stat().st_size}
-    if args.photo is not None:
-        report["photo"] = _photo_report(teacher, student, args.photo, args.annotations, out)
-    print(json.dumps(report, indent=1))
-
-
-if __name__ == "__main__":
-    main()

@@ -1,4 +1,4 @@
-# Fraction and count of the top-k keypoints that land on a class (Fig. 2 of the paper; semavoid-paper-table fig2 OUT).
+# Fraction and count of the top-k keypoints that land on a class (Fig. 2 of the paper; semavoid-paper-table table=fig2 results=OUT).
 # source: voc  -> root = VOC2012 folder with JPEGImages/ and SegmentationClass/ (the paper: 888 person images)
 #         coco -> root = image folder (e.g. val2017), annotations = instances json
 #         synthetic -> the demo's held-out test scenes (num_images, seed, size; no download)

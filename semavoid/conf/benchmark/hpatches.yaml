@@ -17,5 +17,5 @@ magsac_threshold: 3.0
 magsac_confidence: 0.9999
 magsac_max_iters: 10000
 # budget of every feature method here: benchmark.max_keypoints=N (also in compare), or features.max_keypoints=N
-# (the paper's Table 3 beside a compare run: semavoid-paper-table hpatches OUT)
+# (the paper's Table 3 beside a compare run: semavoid-paper-table table=hpatches results=OUT)
 max_keypoints: 5000

@@ -3,7 +3,7 @@
 # acc@10/<scene>; acc@10 is the mean over the scenes. maa@t (IMC's mean over 1..t degrees) is reported beside it.
 # root = the folder of the nine test scenes (british_museum, florence_cathedral_side, lincoln_memorial_statue,
 # london_bridge, milan_cathedral, mount_rushmore, piazza_san_marco, sagrada_familia, st_pauls_cathedral), each
-# <scene>/set_100/{images/, calibration/}. Table: semavoid-paper-table imc OUT.
+# <scene>/set_100/{images/, calibration/}. Table: semavoid-paper-table table=imc results=OUT.
 defaults:
   - relpose
   - _self_

@@ -4,7 +4,7 @@
 # name defaults to <seq>; intrinsics [fx, fy, cx, cy] default to benchmark.intrinsics):
 #   'benchmark.sequences=[{root: DATA/wild_slam/crowd/rgb, trajectory: DATA/wild_slam/crowd/groundtruth.txt,
 #                          intrinsics: [fx, fy, cx, cy]}, {root: ..., trajectory: ...}]'
-# Table: semavoid-paper-table wildslam OUT.
+# Table: semavoid-paper-table table=wildslam results=OUT.
 defaults:
   - relpose
   - _self_
