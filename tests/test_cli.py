@@ -13,7 +13,7 @@ from lightning.pytorch import Callback
 from lightning.pytorch.loggers import Logger
 from omegaconf import OmegaConf
 
-from semavoid.config import validate_train_config
+from semavoid.config import parse_train_config
 from semavoid.detectors import Detector, build_detector
 from semavoid.detectors.registry import detector_spec_without_weights
 from semavoid.errors import ConfigError
@@ -45,7 +45,7 @@ def _leaves(tree: dict, prefix: str = ""):
 @pytest.mark.parametrize("recipe", RECIPES)
 def test_every_recipe_composes_and_validates(recipe, tmp_path):
     cfg = compose_config([f"+recipe={recipe}"], str(tmp_path))
-    validate_train_config(cfg)
+    parse_train_config(cfg)
     OmegaConf.to_container(cfg, resolve=True)
     # every value the recipe file sets is in the composed config (not overridden by a default composed after it)
     own = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / f"{recipe}.yaml"), resolve=False)
@@ -82,13 +82,13 @@ def test_slurm_launcher_config_composes_without_submitting(tmp_path):
 def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
     cfg = compose_config(["+loss.mass_wieght=1"], str(tmp_path))
     with pytest.raises(ConfigError, match="mass_wieght"):
-        validate_train_config(cfg)
+        parse_train_config(cfg)
     cfg = compose_config(["+trainer.max_stepz=1"], str(tmp_path))
     with pytest.raises(ConfigError, match="max_stepz"):
-        validate_train_config(cfg)
+        parse_train_config(cfg)
     cfg = compose_config(["+data.avod=[car]"], str(tmp_path))
     with pytest.raises(ConfigError, match="avod"):
-        validate_train_config(cfg)
+        parse_train_config(cfg)
     bad = {
         "+callbacks.overlays.every_n_validation=2": "every_n_validation",
         "+summary.max_batchez=3": "max_batchez",
@@ -101,7 +101,7 @@ def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
     }
     for override, message in bad.items():
         with pytest.raises(ConfigError, match=message):
-            validate_train_config(compose_config([override], str(tmp_path)))
+            parse_train_config(compose_config([override], str(tmp_path)))
 
 
 def test_unknown_recipe_fails_loudly(tmp_path):

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from kornia.feature import DenseSIFTDescriptor
 
-from semavoid.config import ablation_configs, validate_train_config
+from semavoid.config import MatchingCheckConfig, parse_train_config
 from semavoid.data import synthetic_datamodule
 from semavoid.detectors import DenseSIFTDetector, build_detector
 from semavoid.detectors.tiny_shared import sample_descriptor_grid
@@ -21,7 +21,6 @@ from semavoid.distill import DistillationModule
 from semavoid.errors import ConfigError
 from semavoid.eval.matching_check import PHOTOS, matching_figures, skimage_photo, write_photo_sequences
 from semavoid.pipelines.ablations import ablation_figures
-from semavoid.schemas import MatchingCheckConfig
 
 from .conftest import TINY_TRAIN, compose_config, cpu_trainer
 
@@ -181,18 +180,17 @@ def test_matching_figures_separate_real_descriptors_from_noise(tmp_path):
 
 def test_ablation_overrides_output_and_renamed_figures(tmp_path):
     cfg = compose_config(["+recipe=demo_shared"], str(tmp_path))
-    validate_train_config(cfg)
-    runs = ablation_configs(cfg)
+    runs = parse_train_config(cfg).ablations
     assert list(runs) == ["naive"]
     naive = runs["naive"]
     assert naive.student.trainable == "all" and naive.loss.descriptor_weight == 0.0 and not naive.ablations
     assert naive.paths.output_dir == f"{tmp_path}/naive" and cfg.loss.descriptor_weight == 1.0  # the main run's λ
     bad = compose_config(["+recipe=demo_shared", 'ablations.naive=["loss.descriptor_wieght=0"]'], str(tmp_path))
     with pytest.raises(ConfigError, match="ablations.naive: 'loss.descriptor_wieght=0'"):
-        validate_train_config(bad)
+        parse_train_config(bad)
     bad = compose_config(["+recipe=demo_shared", 'ablations.naive=["student.trainable=some"]'], str(tmp_path))
     with pytest.raises(ConfigError, match="ablations.naive: student.trainable"):
-        validate_train_config(bad)
+        parse_train_config(bad)
     summary = {"teacher_on_mask": 0.3, "student_on_mask": 0.01, "kept_unmasked": 0.9, "reduction": 30.0,
                "teacher_mma@3": 0.8, "student_mma@3": 0.5, "student_cross_mha@3": 0.4, "k": 64}  # fmt: skip
     assert ablation_figures("naive", summary) == {
@@ -203,7 +201,7 @@ def test_ablation_overrides_output_and_renamed_figures(tmp_path):
 
 def test_fit_recipe_composes_with_the_sift_teacher_and_a_scratch_student(tmp_path):
     cfg = compose_config(["+recipe=fit_demo_shared_teacher"], str(tmp_path))
-    validate_train_config(cfg)
+    parse_train_config(cfg)
     assert cfg.teacher.name == "classical_sift" and cfg.student.init == "scratch"
     assert cfg.data.avoid == [] and cfg.loss.descriptor_weight > 0
     assert cfg.teacher.descriptor_stride == cfg.student.detector.descriptor_stride

@@ -9,8 +9,9 @@ import lightning as L
 import pytest
 import torch
 import torch.nn.functional as F
+from hydra.errors import ConfigCompositionException
 
-from semavoid.config import validate_train_config
+from semavoid.config import parse_train_config
 from semavoid.data import synthetic_datamodule
 from semavoid.detectors import build_detector
 from semavoid.distill import DistillationModule
@@ -73,10 +74,10 @@ def test_descriptor_weight_without_descriptors_fails_at_start_up_naming_the_dete
             student_init="scratch",
             loss={"descriptor_weight": 1.0},
         )
-    with pytest.raises(ConfigError, match="loss.descriptor must be cosine or l2"):
+    with pytest.raises(ConfigError, match=r"descriptor: Invalid value 'dot', expected one of \[cosine, l2\]"):
         DistillationModule(build_detector(tiny), build_detector(tiny), loss={"descriptor": "dot"})
-    with pytest.raises(ConfigError, match="student.trainable"):
-        validate_train_config(compose_config(["student.trainable=head"], str(tmp_path)))
+    with pytest.raises(ConfigCompositionException, match="student.trainable"):  # Hydra knows the choices
+        compose_config(["student.trainable=head"], str(tmp_path))
     DistillationModule(build_detector(tiny), build_detector(tiny), trainable="detection_head")  # no shared part
 
 
@@ -134,7 +135,7 @@ def test_val_desc_cos_is_one_for_the_teachers_copy_and_absent_without_descriptor
 @pytest.mark.parametrize("name", ["disk", "aliked", "xfeat"])
 def test_descriptor_recipes_compose_and_validate(name, tmp_path):
     cfg = compose_config([f"+recipe=misanthrope_{name}"], str(tmp_path))
-    validate_train_config(cfg)
+    parse_train_config(cfg)
     assert cfg.teacher.name == name and cfg.student.init == "teacher" and cfg.student.trainable == "all"
     assert cfg.loss.descriptor_weight > 0 and list(cfg.data.avoid) == ["person"]
     assert cfg.trainer.max_steps == 60000 and cfg.data.batch_size == 14
@@ -145,7 +146,7 @@ def test_descriptor_recipes_compose_and_validate(name, tmp_path):
         for trainable in ("all", "detection_head"):
             overrides = [f"loss.descriptor_weight={weight}", f"student.trainable={trainable}", "loss.descriptor=l2"]
             cfg = compose_config([f"+recipe=misanthrope_{name}", *overrides], str(tmp_path))
-            validate_train_config(cfg)
+            parse_train_config(cfg)
             assert cfg.student.trainable == trainable and cfg.loss.descriptor_weight == float(weight)
 
 

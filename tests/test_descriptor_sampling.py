@@ -7,7 +7,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from semavoid.config import validate_train_config
+from semavoid.config import parse_train_config
 from semavoid.data import synthetic_datamodule
 from semavoid.detectors import build_detector
 from semavoid.distill import DistillationModule
@@ -182,10 +182,10 @@ def test_descriptor_samples_config(tmp_path):
         cfg = compose_config([f"+recipe=misanthrope_{name}"], str(tmp_path))
         assert cfg.loss.descriptor_samples == 1024
         cfg = compose_config([f"+recipe=misanthrope_{name}", "loss.descriptor_samples=null"], str(tmp_path))
-        validate_train_config(cfg)
+        parse_train_config(cfg)
         assert cfg.loss.descriptor_samples is None
     with pytest.raises(ConfigError, match="descriptor_samples"):
-        validate_train_config(compose_config(["loss.descriptor_samples=-2"], str(tmp_path)))
+        parse_train_config(compose_config(["loss.descriptor_samples=-2"], str(tmp_path)))
 
 
 def test_aliked_dense_map_is_kornias_feature_map_before_its_normalisation():

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1] / "semavoid"
 # layer are independent of each other.
 LAYERS: list[set[str]] = [
     {"errors"},
-    {"utils", "_torchvision", "schemas", "identity"},
+    {"utils", "_torchvision", "identity"},
     {"config", "io", "registry"},
     {"keypoints", "refine", "losses", "viz"},
     {"metrics"},

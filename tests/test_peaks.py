@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
+from semavoid.config import LossConfig
 from semavoid.distill.objective import objective_from_maps
 from semavoid.distill.peaks import peak_prominence_hinge, teacher_keypoints
-from semavoid.schemas import LossConfig
 
 
 def one_peak(value_beside: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

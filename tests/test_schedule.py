@@ -98,16 +98,16 @@ def test_cosine_decay_reaches_zero_at_decay_steps_and_composes_with_halving():
 
 
 def test_decay_steps_is_validated_and_reaches_the_scheduler(tmp_path):
-    from semavoid.config import validate_train_config
+    from semavoid.config import parse_train_config
     from semavoid.errors import ConfigError
 
     from .conftest import compose_config
 
     cfg = compose_config(["+recipe=demo", "optim.decay_steps=20"], str(tmp_path))
     with pytest.raises(ConfigError, match="decay_steps"):
-        validate_train_config(cfg)
+        parse_train_config(cfg)
     cfg = compose_config(["+recipe=demo", "optim.decay_steps=600"], str(tmp_path))
-    validate_train_config(cfg)
+    parse_train_config(cfg)
     from semavoid.detectors import build_detector
     from semavoid.distill.module import DistillationModule
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from semavoid.config import validate_train_config
+from semavoid.config import parse_train_config
 from semavoid.data.video import export_video_folder, probe_video, split_ranges, video_datamodule
 from semavoid.errors import ConfigError, DataError, MissingResourceError
 from semavoid.masks.background import BackgroundMaskSource
@@ -162,7 +162,7 @@ def test_pedestrians_recipe_trains_on_a_video(video, tmp_path):
                  "data.background.min_area=20", "data.background_frames=20", "data.splits.train=[0,24]",
                  "data.splits.val=[28,34]", "data.splits.test=[38,null]"]  # fmt: skip
     cfg = compose_config(overrides, str(tmp_path))
-    validate_train_config(cfg)
+    parse_train_config(cfg)
     dm = instantiate_config(cfg.data)
     teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
     student = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))

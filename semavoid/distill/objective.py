@@ -7,6 +7,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
+from ..config import LossConfig
 from ..detectors.base import Detector
 from ..losses import (
     MaskedKL,
@@ -17,7 +18,6 @@ from ..losses import (
     mean_over_valid,
 )
 from ..masks.base import dilate_mask
-from ..schemas import LossConfig
 from .peaks import keypoint_neighbourhoods, peak_prominence_hinge, teacher_keypoints
 from .student import descriptor_stride, teacher_and_student_maps
 

@@ -17,12 +17,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..config import MatchingCheckConfig
 from ..detectors.base import Detector
 from ..errors import ConfigError, MissingResourceError
 from ..features import FeatureMethod, Features, PlainExtractor
 from ..features.dense import DetectorFeatures
 from ..identity import Identified
-from ..schemas import MatchingCheckConfig
 from .bench_hpatches import HPatchesConfig, run_hpatches
 from .cache import FeatureCache
 from .make_hpatches import write_homography_sequences

@@ -8,9 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import OmegaConf
-
-from ..errors import ConfigError
+from ..config import parse_section
 from ..registry import Registry
 
 __all__ = [
@@ -97,18 +95,10 @@ def get_benchmark(name: str) -> Benchmark:
 
 
 def validated_config(schema: type, conf: Mapping[str, Any], what: str) -> Any:
-    """``conf`` (less its ``name`` key) as an instance of the dataclass ``schema``; an unknown key or a wrong type
-    fails in one line naming ``what`` (e.g. ``"benchmark hpatches"``) and the valid keys."""
-    keys = {k for k in conf if k != "name"}
-    valid = set(schema.__dataclass_fields__)
-    unknown = sorted(keys - valid)
-    if unknown:
-        raise ConfigError(f"{what} got unknown option(s) {unknown}; valid: {sorted(valid)}")
-    try:
-        merged = OmegaConf.merge(OmegaConf.structured(schema), {k: conf[k] for k in keys})
-    except Exception as exc:
-        raise ConfigError(f"{what}: {exc}".splitlines()[0]) from None
-    return OmegaConf.to_object(merged)
+    """``conf`` (less its ``name`` key) as an instance of the dataclass ``schema``
+    (:func:`~semavoid.config.parse_section`: a typo fails naming ``what``, e.g. ``"benchmark hpatches"``, the key
+    and the valid keys)."""
+    return parse_section(schema, {k: v for k, v in conf.items() if k != "name"}, what)
 
 
 def benchmark_config(bench: Benchmark, conf: Mapping[str, Any]) -> Any:

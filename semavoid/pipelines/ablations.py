@@ -9,9 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
-
-from ..config import ablation_configs
+from ..config import TrainConfig, TrainPlan
 from ..eval.matching_check import format_matching
 
 log = logging.getLogger("semavoid")
@@ -30,18 +28,18 @@ def ablation_figures(name: str, summary: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_ablations(
-    cfg: DictConfig, summary: dict[str, Any], out_dir: Path, train: Callable[[DictConfig], dict[str, Any]]
+    plan: TrainPlan, summary: dict[str, Any], out_dir: Path, train: Callable[[TrainConfig], dict[str, Any]]
 ) -> dict[str, Any]:
-    """Train every ablation of ``cfg.ablations`` (:func:`~semavoid.config.ablation_configs`) with ``train`` into
-    ``out_dir/<name>``, add its figures (:func:`ablation_figures`) and ``ablations: {name: overrides}`` to
+    """Train every ablation of ``plan`` (its run with the overrides of ``ablations``, into ``out_dir/<name>``)
+    with ``train``, add its figures (:func:`ablation_figures`) and ``ablations: {name: overrides}`` to
     ``summary`` and rewrite ``out_dir/summary.json``. Returns the summary (unchanged without ablations; on DDP
     processes other than rank 0, whose ``summary`` is empty, the ablations are trained and nothing is written)."""
-    runs = ablation_configs(cfg)
+    runs = plan.ablations
     if not runs:
         return summary
     done = {}
     for name, run in runs.items():
-        overrides = [str(o) for o in OmegaConf.to_container(cfg.ablations[name])]
+        overrides = list((plan.run.ablations or {})[name])
         log.info("ablation %s (%s) into %s", name, " ".join(overrides), run.paths.output_dir)
         summary = summary | ablation_figures(name, train(run))
         done[name] = overrides

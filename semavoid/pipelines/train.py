@@ -12,9 +12,9 @@ from typing import Any
 
 import lightning as L
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from ..config import instantiate_config, section, validate_train_config
+from ..config import TrainConfig, instantiate_config, parse_train_config
 from ..data.augment import BatchAugment
 from ..detectors import build_detector
 from ..detectors.registry import detector_spec_without_weights
@@ -25,7 +25,6 @@ from ..errors import ConfigError, DataError, MissingResourceError
 from ..eval.matching_check import format_matching, matching_summary
 from ..eval.summary import format_summary, write_summary
 from ..io.weights import extract_state_dict, read_state_dict, refusal_reason, spec_sidecar
-from ..schemas import MetricsConfig, StudentConfig, SummaryConfig
 from ..utils import ensure_writable
 from .ablations import run_ablations
 
@@ -91,35 +90,33 @@ def resume_path(ckpt_path: str | None, out_dir: Path) -> str | None:
     return str(path)
 
 
-def _build(cfg: DictConfig) -> tuple[DistillationModule, Any, dict[str, Any]]:
+def _build(cfg: TrainConfig) -> tuple[DistillationModule, Any, dict[str, Any]]:
     """Detectors and the module (before data: a bad option should not wait for a COCO index), then the data."""
-    teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
-    student_cfg = section(cfg.student, StudentConfig, "student")
-    student_spec = OmegaConf.to_container(cfg.student.detector, resolve=True)
+    teacher = build_detector(cfg.teacher)
+    student_spec = cfg.student.detector
     student = build_detector(student_spec, load_weights=False)  # weights come from the teacher or from scratch
-    metrics = section(cfg.metrics, MetricsConfig, "metrics")
     module = DistillationModule(
         teacher,
         student,
-        student_init=student_cfg.init,
+        student_init=cfg.student.init,
         loss=cfg.loss,
         optim=cfg.optim,
         student_spec=student_spec,
         augment=BatchAugment(**cfg.augment),
-        save_teacher=bool(cfg.get("save_teacher", False)),
-        trainable=student_cfg.trainable,
-        desc_k=metrics.k,  # val/desc_cos at the summary's keypoint budget
-        desc_nms=metrics.nms,
+        save_teacher=cfg.save_teacher,
+        trainable=cfg.student.trainable,
+        desc_k=cfg.metrics.k,  # val/desc_cos at the summary's keypoint budget
+        desc_nms=cfg.metrics.nms,
     )
     datamodule = instantiate_config(cfg.data)  # after the module, whose checks need no dataset
     return module, datamodule, student_spec
 
 
-def _fit(cfg: DictConfig, module: DistillationModule, datamodule: Any, out_dir: Path, ckpt: str | None) -> L.Trainer:
-    callbacks = [instantiate_config(c) for c in (cfg.callbacks or {}).values() if c is not None]
-    logger = instantiate_config(cfg.logger) if cfg.get("logger") else False
+def _fit(cfg: TrainConfig, module: DistillationModule, datamodule: Any, out_dir: Path, ckpt: str | None) -> L.Trainer:
+    callbacks = [instantiate_config(c) for c in cfg.callbacks.values() if c is not None]
+    logger = instantiate_config(cfg.logger) if cfg.logger else False
     trainer = L.Trainer(
-        **OmegaConf.to_container(cfg.trainer, resolve=True),
+        **cfg.trainer,
         callbacks=callbacks,
         logger=logger,
         default_root_dir=str(out_dir),
@@ -146,21 +143,28 @@ def _export(module: DistillationModule, student_spec: dict[str, Any], out_dir: P
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Run one training from a composed config and return the held-out summary (``{}`` on non-zero DDP ranks).
 
+    The config, ablations included, is parsed and checked first (:func:`~semavoid.config.parse_train_config`).
     The student that is exported (``student.pt``) and summarised is the best checkpoint by validation KL. With
     ``summary.matching`` the summary adds the teacher's and the student's matching figures; with ``ablations``
     each ablation is trained afterwards into its sub-folder and its figures join the summary
     (:func:`~semavoid.pipelines.ablations.run_ablations`).
     """
-    validate_train_config(cfg)
+    plan = parse_train_config(cfg)
+    summary = _train(plan.run)
+    return run_ablations(plan, summary, Path(plan.run.paths.output_dir), _train)
+
+
+def _train(cfg: TrainConfig) -> dict[str, Any]:
+    """One checked run: fit, export, summarise; the held-out summary (``{}`` on non-zero DDP ranks)."""
     if cfg.trainer.get("accelerator") in ("gpu", "cuda") and not torch.cuda.is_available():
         raise ConfigError(
             "this config asks for a GPU (trainer.accelerator=gpu, e.g. trainer=gpu in the Misanthrope recipes) but "
             "none is available; on a CPU add trainer=default (fp32) or trainer=default trainer.precision=bf16-mixed"
         )
-    L.seed_everything(int(cfg.seed), workers=True)
+    L.seed_everything(cfg.seed, workers=True)
     out_dir = Path(cfg.paths.output_dir)
     ensure_writable(out_dir)
-    ckpt = resume_path(cfg.get("ckpt_path"), out_dir)
+    ckpt = resume_path(cfg.ckpt_path, out_dir)
     module, datamodule, student_spec = _build(cfg)
     trainer = _fit(cfg, module, datamodule, out_dir, ckpt)
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
@@ -168,13 +172,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         module.student.load_state_dict(extract_state_dict(read_state_dict(best)))
         log.info("summary uses the best checkpoint by %s: %s", trainer.checkpoint_callback.monitor or "step", best)
     if not trainer.is_global_zero:
-        return run_ablations(cfg, {}, out_dir, train)  # every process trains them
-    if cfg.get("export_student", True):
+        return {}  # every process trains the ablations, rank 0 summarises
+    if cfg.export_student:
         _export(module, student_spec, out_dir)
-    metrics = section(cfg.metrics, MetricsConfig, "metrics")
-    summary_cfg = section(cfg.summary, SummaryConfig, "summary")
+    metrics, summary_cfg = cfg.metrics, cfg.summary
     device = trainer.strategy.root_device  # Lightning moved the module back to the CPU after fit
-    extra = {"global_step": int(trainer.global_step), "seed": int(cfg.seed)}
+    extra = {"global_step": int(trainer.global_step), "seed": cfg.seed}
     if summary_cfg.matching is not None:
         extra |= matching_summary(out_dir, module.teacher, module.student, summary_cfg.matching, device)
     summary = write_summary(
@@ -196,4 +199,4 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if summary_cfg.matching is not None:
         print(format_matching(summary))
     print(f"wrote {out_dir / 'summary.json'}, avoidance_curve.png, overlays.png")
-    return run_ablations(cfg, summary, out_dir, train)
+    return summary

@@ -1,22 +1,2 @@
-# Exactly the paper's loss: KL(masked-renormalised teacher || student), no extra terms.
-mass_weight: 0.0
-mass_form: linear
-mass_floor: 1.0e-3
-train_dilate: 0
-# w * variance of (student - teacher) logits over the unmasked pixels: the map off the mask stays the teacher's
-preserve_weight: 0.0
-# N: the term covers only the 5x5 neighbourhoods of the teacher's top-N keypoints off the mask; null/0: every pixel
-preserve_keypoints: null
-# w * hinge keeping each of the teacher's top-N keypoints off the mask the maximum of its 5x5 window, by a margin
-peak_weight: 0.0
-peak_keypoints: 128
-peak_margin: 0.25
-# NaN/inf teacher logits anywhere skip the optimizer step on every process (skip_image: drop just those images).
-nonfinite_teacher: skip_step
-max_skips_in_a_row: 100
-# Pull the student's dense descriptors towards the teacher's on unmasked pixels (DISK/ALIKED/XFeat; 0 = off).
-descriptor_weight: 0.0
-descriptor: cosine
-# Cells per image the descriptor term is evaluated on, drawn at random among the unmasked ones at every step (an
-# unbiased estimate of the mean over all of them; only the drawn cells get a gradient); null = every cell.
-descriptor_samples: 1024
+# Exactly the paper's loss: KL(masked-renormalised teacher || student), no extra terms: every key at the default of
+# LossConfig (semavoid/config/sections.py; the keys and their meaning are tabled in docs/training.md).

@@ -1,4 +1,3 @@
 # The teacher's architecture, randomly initialised (the paper's Misanthrope_s ablation).
 init: scratch
-trainable: all
 detector: ${teacher}

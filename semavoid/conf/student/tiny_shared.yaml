@@ -1,7 +1,6 @@
 # A small shared-backbone CNN (keypoint and descriptor heads on one encoder) from scratch
 # (detector.trunk_weights=demo-teacher starts the encoder and keypoint head from the demo's TinyCNN teacher).
 init: scratch
-trainable: all
 detector:
   name: tiny_shared
   width: 16
