@@ -1,18 +1,32 @@
-"""Small helpers every layer shares: constructor-argument checks, JSON-safe numbers, writable output folders."""
+"""Small helpers every layer shares: constructor-argument checks, JSON-safe numbers, writable output folders, the
+optional dependencies and the extra that installs each."""
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import math
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, MissingResourceError
 
-__all__ = ["check_kwargs", "json_number", "ensure_writable"]
+__all__ = ["check_kwargs", "json_number", "ensure_writable", "OPTIONAL", "require"]
+
+# import name -> (distribution, the extra of pyproject.toml that installs it)
+OPTIONAL: dict[str, tuple[str, str]] = {
+    "onnx": ("onnx", "export"),
+    "onnxruntime": ("onnxruntime", "export"),
+    "pycolmap": ("pycolmap", "maps"),
+    "ultralytics": ("ultralytics", "seg"),
+    "skimage": ("scikit-image", "matching"),
+    "tensorboard": ("tensorboard", "tensorboard"),
+    "hydra_plugins.hydra_submitit_launcher": ("hydra-submitit-launcher", "slurm"),
+}
 
 
 def check_kwargs(
@@ -69,3 +83,16 @@ def ensure_writable(out_dir: Path) -> None:
             f"cannot write to the output directory {out_dir} ({exc.strerror or exc}); "
             "set hydra.run.dir (or paths.output_dir) to a writable folder"
         ) from None
+
+
+def require(module: str, purpose: str) -> ModuleType:
+    """Import the optional ``module`` (a key of :data:`OPTIONAL`, or one of its submodules) for ``purpose``.
+
+    Raises:
+        MissingResourceError: it is not installed; the one-line message names the extra that installs it.
+    """
+    dist, extra = OPTIONAL[next(k for k in OPTIONAL if module == k or module.startswith(f"{k}."))]
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise MissingResourceError(f'{purpose} needs {dist}: pip install "semavoid[{extra}]"') from None

@@ -11,10 +11,11 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig
 
-from ..detectors.export import export_onnx, export_state_dict, onnx_available
+from ..detectors.export import export_onnx, export_state_dict
 from ..detectors.loading import load_detector
-from ..errors import MissingResourceError, SemavoidError
+from ..errors import SemavoidError
 from ..io.weights import read_weight_file
+from ..utils import require
 from .common import ensure_writable, options, report_and_exit
 
 __all__ = ["ExportConfig", "export", "main"]
@@ -55,10 +56,9 @@ def _architecture(detector: Any) -> dict[str, Any] | None:
 
 def export(conf: ExportConfig) -> dict[str, Any]:
     """Run the export; return what was written (and the ONNX parity)."""
-    if conf.onnx and not onnx_available():  # before writing anything
-        raise MissingResourceError(
-            'onnx=true needs onnx and onnxruntime: pip install "semavoid[export]" (or onnx=false)'
-        )
+    if conf.onnx:  # before writing anything
+        for module in ("onnx", "onnxruntime"):
+            require(module, "onnx=true (onnx=false writes the weights only)")
     arch = _architecture(conf.detector)
     det = load_detector(conf.checkpoint, detector=arch)
     path = Path(conf.checkpoint)

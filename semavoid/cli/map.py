@@ -10,6 +10,7 @@ from omegaconf import DictConfig
 
 from ..errors import DataError, SemavoidError
 from ..pipelines.map import make_map
+from ..utils import require
 from .common import report_and_exit
 
 __all__ = ["main"]
@@ -18,6 +19,7 @@ __all__ = ["main"]
 @hydra.main(version_base="1.3", config_path="../conf", config_name="map")
 def _hydra_main(cfg: DictConfig) -> None:
     try:
+        require("pycolmap", "semavoid-map")  # before the features are extracted
         summary = make_map(cfg)
         if "failure" in summary:
             raise DataError(summary["failure"])

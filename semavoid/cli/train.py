@@ -2,25 +2,37 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import logging
 import sys
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from ..errors import SemavoidError
 from ..pipelines.train import train
+from ..utils import require
 from .common import report_and_exit
 
 log = logging.getLogger("semavoid")
 
-__all__ = ["train", "main"]
+__all__ = ["train", "require_extras", "main"]
+
+
+def require_extras(cfg: DictConfig) -> None:
+    """Import the optional packages the run will need now, not after its training; each error names its extra."""
+    if OmegaConf.select(cfg, "summary.matching") is not None:
+        require("skimage.data", "summary.matching (the matching figures of recipe=demo_shared)")
+    logger = str(OmegaConf.select(cfg, "logger._target_", default=""))
+    if logger.endswith("TensorBoardLogger") and importlib.util.find_spec("tensorboardX") is None:
+        require("tensorboard", "logger=tensorboard")
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def _hydra_main(cfg: DictConfig) -> float | None:
     try:
+        require_extras(cfg)
         summary = train(cfg)
     except SemavoidError as exc:
         report_and_exit("semavoid", exc)

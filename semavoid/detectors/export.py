@@ -14,14 +14,15 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ..errors import DataError, MissingResourceError
+from ..errors import DataError
 from ..io.weights import SPEC_KEY, spec_sidecar
+from ..utils import require
 from .base import Detector
 from .weights import weights_module
 
 log = logging.getLogger("semavoid")
 
-__all__ = ["export_state_dict", "export_onnx", "onnx_available", "OnnxLogits"]
+__all__ = ["export_state_dict", "export_onnx", "OnnxLogits"]
 
 
 def export_state_dict(detector: Detector, spec: Mapping[str, Any], out: str | Path) -> list[Path]:
@@ -67,10 +68,8 @@ def export_onnx(detector: Detector, out: str | Path, sample_hw: tuple[int, int] 
         ``{"path", "max_abs_diff", "checked_shapes"}``; the parity is measured at ``sample_hw`` and at a second,
         larger size (both multiples of ``size_multiple``), batch 1 and 2.
     """
-    try:
-        import onnxruntime as ort
-    except ImportError:
-        raise MissingResourceError('ONNX export needs onnx and onnxruntime: pip install "semavoid[export]"') from None
+    require("onnx", "ONNX export")  # torch.onnx writes through it
+    ort = require("onnxruntime", "ONNX export")
     m = detector.size_multiple
     h, w = (max(m, (s // m) * m) for s in sample_hw)
     wrapper = OnnxLogits(detector.eval()).eval()
@@ -95,16 +94,6 @@ def export_onnx(detector: Detector, out: str | Path, sample_hw: tuple[int, int] 
         shapes.append([b, 3, hh, ww])
     log.info("ONNX %s: max |onnxruntime - torch| = %.3g on %s", path, worst, shapes)
     return {"path": str(path), "max_abs_diff": worst, "checked_shapes": shapes}
-
-
-def onnx_available() -> bool:
-    """Whether onnx and onnxruntime are installed (``pip install "semavoid[export]"``)."""
-    try:
-        import onnx  # noqa: F401
-        import onnxruntime  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 def _export(wrapper: nn.Module, path: Path, h: int, w: int, axes: dict[int, str]) -> None:

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, DataError, MissingResourceError
+from ..errors import ConfigError, DataError
+from ..utils import require
 
 log = logging.getLogger("semavoid.maps")
 
@@ -32,13 +33,7 @@ MAPPERS = ("incremental", "global")
 
 def require_pycolmap() -> Any:
     """The ``pycolmap`` module, or a one-line error naming the extra that installs it."""
-    try:
-        import pycolmap
-    except ImportError:
-        raise MissingResourceError(
-            "semavoid's maps need pycolmap (COLMAP's Python bindings): pip install 'semavoid[maps]'"
-        ) from None
-    return pycolmap
+    return require("pycolmap", "semavoid's maps (COLMAP's Python bindings)")
 
 
 def camera_mode(name: str) -> Any:
