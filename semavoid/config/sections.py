@@ -9,18 +9,13 @@ or in Python. Every error names the key and what it may be.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from enum import Enum, StrEnum
+from enum import Enum
 from typing import Any
 
 from ..errors import ConfigError
+from .choices import DescriptorDistance, MassForm, NonfiniteTeacher, StudentInit, Trainable
 
 __all__ = [
-    "Choice",
-    "MassForm",
-    "NonfiniteTeacher",
-    "DescriptorDistance",
-    "StudentInit",
-    "Trainable",
     "LossConfig",
     "OptimConfig",
     "MetricsConfig",
@@ -31,43 +26,6 @@ __all__ = [
     "TrainConfig",
     "plain",
 ]
-
-
-class Choice(StrEnum):
-    """A config key's allowed values; members compare equal to their strings (``MassForm.log == "log"``)."""
-
-    @classmethod
-    def parse(cls, value: Any, key: str) -> Any:
-        """``value`` as a member, or :class:`ConfigError` naming ``key`` and the allowed values."""
-        try:
-            return cls(value)
-        except ValueError:
-            raise ConfigError(f"{key} must be one of {[m.value for m in cls]}, got {value!r}") from None
-
-
-class MassForm(Choice):
-    linear = "linear"
-    log = "log"
-
-
-class NonfiniteTeacher(Choice):
-    skip_step = "skip_step"
-    skip_image = "skip_image"
-
-
-class DescriptorDistance(Choice):
-    cosine = "cosine"
-    l2 = "l2"
-
-
-class StudentInit(Choice):
-    teacher = "teacher"
-    scratch = "scratch"
-
-
-class Trainable(Choice):
-    all = "all"
-    detection_head = "detection_head"
 
 
 def _count(value: Any, least: int) -> bool:
