@@ -135,6 +135,18 @@ def select_keypoints(
         keypoints ``(B,K,2)`` float32 ``(x, y)`` in pixels and scores ``(B,K)`` in descending order (the map's
         values, or the coverage scores for ``"dedode"``), ``K = min(k, H*W)``. When fewer than ``K`` pixels
         qualify, the tail has score ``-inf``: use ``scores > -inf`` as the validity mask.
+
+    Example:
+        >>> import torch
+        >>> from semavoid import select_keypoints
+        >>> scores = torch.zeros(1, 1, 8, 8)
+        >>> scores[0, 0, 2, 3], scores[0, 0, 2, 4], scores[0, 0, 6, 1] = 5.0, 4.0, 3.0
+        >>> keypoints, values = select_keypoints(scores, 2, nms=3)  # (x=4, y=2) is suppressed by its neighbour
+        >>> keypoints  # (B,K,2) x, y pixels
+        tensor([[[3., 2.],
+                 [1., 6.]]])
+        >>> values
+        tensor([[5., 3.]])
     """
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {list(SELECTIONS)}, got {selection!r}")

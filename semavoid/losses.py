@@ -122,6 +122,22 @@ def masked_distillation_kl(
 
     Returns:
         scalar float32 loss, or ``(loss, n_excluded)``.
+
+    Example:
+        >>> import torch
+        >>> from semavoid import masked_distillation_kl
+        >>> _ = torch.manual_seed(0)
+        >>> teacher = torch.randn(2, 1, 16, 16)
+        >>> mask = torch.zeros(2, 16, 16, dtype=torch.bool)
+        >>> mask[:, :8] = True  # the top half is the class to avoid
+        >>> avoids = teacher.clone()
+        >>> avoids[:, :, :8] = -30.0  # the teacher off the mask, (almost) no mass on it: the target itself
+        >>> round(float(masked_distillation_kl(teacher, avoids, mask)), 6)
+        0.0
+        >>> student = torch.randn(2, 1, 16, 16, requires_grad=True)
+        >>> loss = masked_distillation_kl(teacher, student, mask)
+        >>> loss.shape, loss.item() > 0  # a scalar
+        (torch.Size([]), True)
     """
     res = masked_kl_per_image(teacher_logits, student_logits, mask)
     n_valid = res.valid.sum()

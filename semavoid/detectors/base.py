@@ -40,6 +40,22 @@ class Detector(Identified, nn.Module):
         named_weights: weight names this detector knows (``name -> URL or packaged file``), see
             :func:`semavoid.detectors.load_detector_weights`.
         descriptor_dim: ``D`` of its own descriptors, 0 for a detection-only network.
+
+    Example:
+        >>> import torch
+        >>> from semavoid import Detector
+        >>> class Brightness(Detector):
+        ...     '''A toy detector: keypoints where the image is bright.'''
+        ...     def logits(self, x):  # x: (B,3,H,W), normalised and padded
+        ...         return 10 * x.mean(1, keepdim=True)
+        >>> det = Brightness().eval()
+        >>> images = torch.zeros(1, 3, 16, 24)
+        >>> images[0, :, 4, 5] = 1.0  # one bright pixel at x=5, y=4
+        >>> det(images).shape  # logits (B,1,H,W) at the input resolution
+        torch.Size([1, 1, 16, 24])
+        >>> keypoints, scores = det.detect(images, 1)
+        >>> keypoints  # (B,K,2) x, y pixels
+        tensor([[[5., 4.]]])
     """
 
     size_multiple: ClassVar[int] = 1

@@ -64,6 +64,17 @@ def load_detector(
 
     Raises:
         MissingResourceError: no such file or name. DataError: the weights do not fit.
+
+    Example:
+        >>> import torch
+        >>> from semavoid import load_detector
+        >>> det = load_detector("demo-teacher")  # shipped with the package: no download
+        >>> images = torch.rand(2, 3, 64, 96)  # RGB in [0, 1]
+        >>> det(images).shape  # logits (B,1,H,W) at the input resolution
+        torch.Size([2, 1, 64, 96])
+        >>> keypoints, scores = det.detect(images, 100)
+        >>> keypoints.shape, scores.shape
+        (torch.Size([2, 100, 2]), torch.Size([2, 100]))
     """
     if isinstance(source, Mapping):
         return build_detector(source).eval().to(device)

@@ -72,6 +72,32 @@ class MaskSource(Identified, ABC):
     Args:
         avoid: class names to avoid.
         dilate: margin in pixels added around every mask.
+
+    Example:
+        >>> import numpy as np
+        >>> from semavoid import MaskSource
+        >>> class Boxes(MaskSource):
+        ...     '''A toy source: one fixed box per class, in every image.'''
+        ...     boxes = {"person": (2, 2, 6, 8), "car": (0, 10, 4, 16)}  # y0, x0, y1, x1
+        ...     @property
+        ...     def class_names(self):
+        ...         return tuple(self.boxes)
+        ...     def class_mask(self, record):
+        ...         mask = np.zeros((record["height"], record["width"]), bool)
+        ...         for name in self.avoid:
+        ...             y0, x0, y1, x1 = self.boxes[name]
+        ...             mask[y0:y1, x0:x1] = True
+        ...         return mask
+        >>> record = {"name": "a.png", "height": 12, "width": 16}
+        >>> mask = Boxes(avoid=["person"])(record)
+        >>> mask.shape, mask.dtype, int(mask.sum())  # the 4 x 6 box
+        ((12, 16), dtype('bool'), 24)
+        >>> int(Boxes(avoid=["person"], dilate=1)(record).sum())  # and a 1-pixel margin around it
+        44
+        >>> Boxes(avoid=["pedestrian"])
+        Traceback (most recent call last):
+            ...
+        semavoid.errors.ConfigError: unknown class name(s) ['pedestrian'] for Boxes; valid: ['person', 'car']
     """
 
     def __init__(self, avoid: Sequence[str], dilate: int = 0):
