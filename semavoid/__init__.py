@@ -96,6 +96,8 @@ _EXPORTS: dict[str, str] = {
     "CocoMaskSource": ".masks",
     "FolderMaskSource": ".masks",
     "MaskSource": ".masks",
+    "build_mask_source": ".masks",
+    "register_mask_source": ".masks",
     "SegNetMaskSource": ".masks",
     "SyntheticMaskSource": ".masks",
     # pipelines
@@ -172,7 +174,15 @@ if TYPE_CHECKING:
         masked_distillation_kl,
         masked_kl_per_image,
     )
-    from .masks import CocoMaskSource, FolderMaskSource, MaskSource, SegNetMaskSource, SyntheticMaskSource
+    from .masks import (
+        CocoMaskSource,
+        FolderMaskSource,
+        MaskSource,
+        SegNetMaskSource,
+        SyntheticMaskSource,
+        build_mask_source,
+        register_mask_source,
+    )
     from .pipelines import evaluate, train
     from .privacy.synthetic_prw import write_synthetic_prw
     from .refine import refine_keypoints

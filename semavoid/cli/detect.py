@@ -13,7 +13,8 @@ from ..detectors.loading import load_detector
 from ..errors import ConfigError, SemavoidError
 from ..features.dense import DetectorFeatures
 from ..inference import DetectionReport, detect_folder, list_images
-from .common import instantiate_config, report_and_exit
+from ..masks.base import build_mask_source
+from .common import report_and_exit
 
 log = logging.getLogger("semavoid")
 
@@ -61,7 +62,7 @@ def detect(cfg: DictConfig) -> DetectionReport:
         selection=cfg.selection,
         refine=cfg.refine,
     )
-    masks = instantiate_config(cfg.sn) if cfg.sn is not None else None
+    masks = build_mask_source(OmegaConf.to_container(cfg.sn, resolve=True)) if cfg.sn is not None else None
     if getattr(masks, "untrained", False):
         log.warning("the +SN masks come from an UNTRAINED segmentation network (no weights given): timing only")
     report = detect_folder(

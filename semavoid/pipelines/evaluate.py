@@ -11,7 +11,6 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from ..config import instantiate_config
 from ..errors import ConfigError
 from ..eval.cache import FeatureCache
 from ..eval.matchers import build_matcher
@@ -19,6 +18,7 @@ from ..eval.registry import Benchmark, BenchmarkResult, benchmark_config, get_be
 from ..eval.report import comparison_table, write_curves, write_figures, write_result
 from ..features import GroundTruthMasker, PlainExtractor, SemanticFilter, build_features
 from ..features.semantic_filter import ORACLE_TAG
+from ..masks.base import build_mask_source
 from ..utils import ensure_writable
 
 log = logging.getLogger("semavoid.eval")
@@ -52,8 +52,10 @@ def _check_masks(spec: DictConfig) -> None:
     masks, dilate = spec.get("masks", "gt"), int(spec.get("dilate", 0))
     if _is_oracle(spec):
         return
-    if not (isinstance(masks, DictConfig) and "_target_" in masks):
-        raise ConfigError(f"semantic_filter.masks must be 'gt' or a mask-source config with _target_, got {masks!r}")
+    if not (isinstance(masks, DictConfig) and ("_target_" in masks or "name" in masks)):
+        raise ConfigError(
+            f"semantic_filter.masks must be 'gt' or a mask-source config (name or _target_), got {masks!r}"
+        )
     if dilate:
         raise ConfigError(
             "semantic_filter.dilate applies to masks 'gt'; set the dilate of the mask source instead "
@@ -70,7 +72,8 @@ def _masker(spec: DictConfig) -> Any:
     _check_masks(spec)
     if _is_oracle(spec):
         return GroundTruthMasker(dilate=int(spec.get("dilate", 0)))
-    return instantiate_config(spec.masks)  # any MaskSource: YOLOv8-seg run on each image, a folder of masks...
+    # any mask source: YOLOv8-seg run on each image, a folder of masks...
+    return build_mask_source(OmegaConf.to_container(spec.masks, resolve=True))
 
 
 def _extractor(features: DictConfig, sn: bool, cfg: DictConfig) -> Any:
