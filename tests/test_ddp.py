@@ -47,11 +47,13 @@ def test_ddp_training_steps_run(tmp_path):
     spec = {"name": "tiny_cnn", "width": 4}
     module = DistillationModule(build_detector(spec), build_detector(spec))
     dm = synthetic_datamodule(size=32, num_train=16, num_val=4, num_test=2, batch_size=2, clutter=3)
+    before = {k: v.clone() for k, v in module.student.state_dict().items()}
     trainer = cpu_trainer(tmp_path, devices=2, strategy="ddp_spawn", max_steps=3, num_sanity_val_steps=2)
     trainer.fit(module, datamodule=dm)
-    # ddp_spawn trains in child processes; their logged metrics come back to this one
+    # ddp_spawn trains in child processes; their logged metrics and the trained weights come back to this one
     metrics = trainer.callback_metrics
     assert torch.isfinite(metrics["val/kl"]) and torch.isfinite(metrics["train/loss"])
+    assert any(not torch.equal(before[k], v) for k, v in module.student.state_dict().items())  # the steps ran
 
 
 class NaNOnRankOne(Detector):
