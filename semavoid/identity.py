@@ -52,6 +52,22 @@ def _array(value: Any) -> np.ndarray | None:
     return None
 
 
+def _data(value: Any) -> list[np.ndarray] | None:
+    """The arrays of ``value`` when it is an array, a tensor or a non-empty sequence of them (video frames)."""
+    one = _array(value)
+    if one is not None:
+        return [one]
+    if isinstance(value, Sequence) and not isinstance(value, str) and len(value):
+        arrays = [_array(v) for v in value]
+        return arrays if all(a is not None for a in arrays) else None  # type: ignore[return-value]
+    return None
+
+
+def _digest_of(value: Any, arrays: list[np.ndarray]) -> dict[str, Any]:
+    shape = list(np.shape(value)) if _array(value) is not None else [len(value), *np.shape(value[0])]
+    return {"sha1": _digest(arrays), "shape": shape}
+
+
 def identity_of(value: Any) -> Any:
     """``value`` as JSON can hold it, for an identity.
 
@@ -71,17 +87,14 @@ def identity_of(value: Any) -> Any:
         return identity_of(value.value)
     if isinstance(value, PurePath):
         return str(value)
-    array = _array(value)
-    if array is not None:
-        return {"sha1": _digest([array]), "shape": list(np.shape(value))}
+    arrays = _data(value)
+    if arrays is not None:
+        return _digest_of(value, arrays)
     if callable(getattr(value, "identity", None)) and not isinstance(value, type):
         return value.identity()
     if isinstance(value, Mapping):
         return {str(k): identity_of(v) for k, v in value.items()}
     if isinstance(value, Sequence):  # lists, tuples, OmegaConf's ListConfig
-        arrays = [_array(v) for v in value]
-        if value and all(a is not None for a in arrays):
-            return {"sha1": _digest(arrays), "shape": [len(value), *np.shape(value[0])]}
         return [identity_of(v) for v in value]
     if isinstance(value, (set, frozenset)):
         return sorted((identity_of(v) for v in value), key=repr)
@@ -99,6 +112,7 @@ def _recording(init: Callable[..., None]) -> Callable[..., None]:
 
     @functools.wraps(init)
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
+        arguments = None
         if _ARGS not in self.__dict__:  # the most derived constructor records; its super().__init__ calls do not
             try:
                 bound = sig.bind(self, *args, **kwargs)
@@ -113,6 +127,10 @@ def _recording(init: Callable[..., None]) -> Callable[..., None]:
                         arguments |= arguments.pop(name)
                 self.__dict__[_ARGS] = arguments
         init(self, *args, **kwargs)
+        # data (video frames, tensors) as its digest, once: the object keeps no reference to what it was fitted on
+        for name, value in (arguments or {}).items():
+            if (arrays := _data(value)) is not None:
+                arguments[name] = _digest_of(value, arrays)  # type: ignore[index]
 
     __init__._records_identity = True  # type: ignore[attr-defined]
     return __init__

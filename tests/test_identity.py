@@ -222,6 +222,8 @@ def test_identities_hold_what_no_argument_does(files):
     coco = _build("mask:coco", files).identity()
     assert coco["annotations"] == str(Path(files["<coco>"]).resolve()) and coco["classes"] == {"person": [1]}
     assert _build("mask:segnet", files).identity()["classes"] == {"person": 1}
+    frames = _build("mask:background", files).identity_arguments()["frames"]  # a digest: no reference to the video
+    assert frames["shape"] == list(FRAMES.shape) and len(frames["sha1"]) == 40
     torch.manual_seed(0)
     built = build_features({"name": "detector", "detector": TINY, "max_keypoints": 16})
     assert built.identity() == det.identity()  # through the registry or the constructor alike
