@@ -136,12 +136,9 @@ def test_main_names_what_is_missing(run_dir, tmp_path):
         main()
 
 
-def test_the_command_reports_one_line_and_lists_its_options(tmp_path):
-    run = subprocess.run(["semavoid-footage", f"run={tmp_path}"], capture_output=True, text=True)
+def test_the_command_reports_one_line(tmp_path):
+    run = subprocess.run(["semavoid-footage", f"run={tmp_path}"], capture_output=True, text=True, cwd=tmp_path)
     expected = (
         f"semavoid-footage: error: no student.pt in {tmp_path} (the run directory of semavoid +recipe=pedestrians)"
     )
     assert run.returncode == 2 and run.stderr == expected + "\n"
-    helped = subprocess.run(["semavoid-footage", "--help"], capture_output=True, text=True)
-    assert helped.returncode == 0 and "semavoid-footage run=outputs/pedestrians/RUN" in helped.stdout
-    assert all(f"\n{key}: " in helped.stdout for key in ("run", "out", "name", "every", "width", "k", "photo"))

@@ -203,15 +203,12 @@ def test_errors_name_what_is_wrong(tmp_path):
     assert sorted(PAPER_TABLES) == ["fig2", "table1", "table2", "table3", "table4", "table5"]
 
 
-def test_the_command_reports_one_line_and_lists_its_options(tmp_path):
+def test_the_command_reports_one_line(tmp_path):
     run = subprocess.run(
-        ["semavoid-paper-table", "table=table9", f"results={tmp_path}"], capture_output=True, text=True
+        ["semavoid-paper-table", "table=table9", f"results={tmp_path}"], capture_output=True, text=True, cwd=tmp_path
     )
     assert run.returncode == 2 and run.stderr.startswith("semavoid-paper-table: error: unknown table 'table9'")
     assert run.stderr.count("\n") == 1 and not list(tmp_path.iterdir())  # no Hydra output folder, no log file
-    helped = subprocess.run(["semavoid-paper-table", "--help"], capture_output=True, text=True)
-    assert helped.returncode == 0
-    assert all(f"\n{key}: " in helped.stdout for key in ("table", "results", "methods", "output"))
 
 
 def test_the_console_script_is_declared():

@@ -8,7 +8,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from ..errors import DataError, SemavoidError
+from ..errors import ConfigError, DataError, SemavoidError
 from ..pipelines.map import make_map
 from ..utils import require
 from .common import report_and_exit
@@ -19,6 +19,8 @@ __all__ = ["main"]
 @hydra.main(version_base="1.3", config_path="../conf", config_name="map")
 def _hydra_main(cfg: DictConfig) -> None:
     try:
+        if cfg.get("features") is None:
+            raise ConfigError("set features=NAME, a conf/features method (e.g. features=demo_student)")
         require("pycolmap", "semavoid-map")  # before the features are extracted
         summary = make_map(cfg)
         if "failure" in summary:

@@ -4,7 +4,7 @@
 #         docs/maps.md); features: a conf/features method (demo_teacher, demo_student, dedode, misanthrope, disk,
 #         sift, ...); sn=true applies the semantic filter below (the "+SN" baseline).
 defaults:
-  - features: ???
+  - features: null  # required: features=NAME (checked by semavoid-map; null lets --help compose)
   - matcher: mnn
   - semantic_filter: gt
   - _self_
