@@ -38,7 +38,8 @@ def test_a_missing_package_is_one_line_naming_its_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pycolmap", None)  # None in sys.modules: the import fails
     with pytest.raises(MissingResourceError, match=r'^semavoid-map needs pycolmap: pip install "semavoid\[maps\]"$'):
         require("pycolmap", "semavoid-map")
-    monkeypatch.setitem(sys.modules, "skimage", None)
+    for name in ("skimage", "skimage.data"):  # an earlier import leaves the submodule in sys.modules
+        monkeypatch.setitem(sys.modules, name, None)
     with pytest.raises(MissingResourceError, match=r'scikit-image: pip install "semavoid\[matching\]"'):
         require("skimage.data", "the photos")  # a submodule is looked up by its package
 
