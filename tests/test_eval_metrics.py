@@ -74,6 +74,29 @@ def test_mutual_nearest_neighbours_are_exact_and_cross_checked():
         mutual_nn_match(np.zeros((0, 3)), np.zeros((0, 3)))
 
 
+def test_the_ratio_test_drops_ambiguous_pairs_in_both_directions(monkeypatch):
+    import semavoid.eval.matching as matching
+
+    rng = np.random.default_rng(3)
+    d0 = rng.normal(size=(8, 500)).astype(np.float32)
+    # every other keypoint of image 1 has a near twin, as neighbouring pixels of a dense detector have
+    copies = d0 + rng.normal(size=d0.shape).astype(np.float32) * 0.01
+    d1 = np.concatenate([copies, copies[:, ::2] + rng.normal(size=(8, 250)).astype(np.float32) * 1e-4], 1)
+    plain, ratio = mutual_nn_match(d0, d1), mutual_nn_match(d0, d1, ratio=0.8)
+    assert len(plain) == 500 and (plain[:, 0] == np.arange(500)).all()
+    # the twinned half is ambiguous: gone; the other half is kept
+    assert set(ratio[:, 0].tolist()) == set(range(1, 500, 2))
+    assert mutual_nn_match(d0, d1, ratio=1.0).tolist() == plain.tolist()
+    swapped = mutual_nn_match(d1, d0, ratio=0.8)[:, ::-1]
+    assert sorted(map(tuple, swapped.tolist())) == sorted(map(tuple, ratio.tolist()))
+    # the second-nearest of image 1's keypoints must be kept across row blocks
+    monkeypatch.setattr(matching, "_BLOCK", 64)
+    assert mutual_nn_match(d0, d1, ratio=0.8).tolist() == ratio.tolist()
+    assert mutual_nn_match(d1, d0, ratio=0.8)[:, ::-1].tolist() == swapped.tolist()
+    with pytest.raises(ConfigError, match="ratio"):
+        mutual_nn_match(d0, d1, ratio=1.5)
+
+
 def test_on_mask_stats_rounds_to_the_nearest_pixel():
     mask = np.zeros((4, 4), bool)
     mask[1, 2] = True

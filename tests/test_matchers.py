@@ -115,12 +115,24 @@ def test_mnn_is_unchanged_and_the_default(disk_lg):
     f0, f1 = _features(30, 0), _features(35, 1)
     sift = build_features({"name": "sift", "max_keypoints": 10})
     mnn = build_matcher(None, sift)
-    assert isinstance(mnn, MutualNNMatcher) and mnn.identity() == {"class": "MutualNNMatcher", "name": "mnn", "metric": "l2"}
+    assert isinstance(mnn, MutualNNMatcher) and mnn.identity() == {
+        "class": "MutualNNMatcher",
+        "name": "mnn",
+        "metric": "l2",
+        "ratio": None,
+    }
     np.testing.assert_array_equal(
         mnn.match(f0, f1, (64, 64), (64, 64)), mutual_nn_match(f0.descriptors, f1.descriptors)
     )
     orb = build_features({"name": "orb", "max_keypoints": 10})
     assert build_matcher({"name": "mnn"}, orb).metric == "hamming"
+    ratio = build_matcher({"name": "mnn", "ratio": 0.9}, sift)
+    assert ratio.identity()["ratio"] == 0.9 and ratio.label == "mnn(ratio 0.9)"
+    np.testing.assert_array_equal(
+        ratio.match(f0, f1, (64, 64), (64, 64)), mutual_nn_match(f0.descriptors, f1.descriptors, ratio=0.9)
+    )
+    with pytest.raises(ConfigError, match="matcher.ratio"):
+        build_matcher({"name": "mnn", "ratio": 0}, sift)
 
 
 def test_weight_names_come_from_the_feature_method_or_the_configs(disk_lg):
@@ -191,9 +203,9 @@ def test_hpatches_with_lightglue_records_the_matcher(disk_lg, disk_hub, tmp_path
     with pytest.raises(ConfigError, match=r"unknown top-level key"):
         evaluate(compose_eval([*base, "+matchr=mnn"], str(tmp_path / "typo")))
     cfg = compose_eval([*base, "matcher=lightglue", "+matcher.treshold=1"], str(tmp_path / "typo2"))
-    with pytest.raises(ConfigError, match=r"matcher lightglue got unknown option\(s\) \['treshold'\]; valid: \["):
+    with pytest.raises(ConfigError, match=r"matcher lightglue got unknown option\(s\) \['treshold'\]; valid keys: \["):
         evaluate(cfg)
-    assert OmegaConf.to_container(compose_eval([], str(tmp_path)).matcher) == {"name": "mnn"}
+    assert OmegaConf.to_container(compose_eval([], str(tmp_path)).matcher) == {"name": "mnn", "ratio": None}
 
 
 S = 32  # side of the student test's images

@@ -15,6 +15,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..features import FeatureMethod, Features
 from ..identity import Identified
 from ..io.images import load_rgb
@@ -78,9 +79,19 @@ class Matcher(Identified, ABC):
 
 @dataclass
 class MNNConfig:
-    """``matcher`` section of ``matcher=mnn``: no options (the distance is the descriptor's, L2 or Hamming)."""
+    """``matcher`` section of ``matcher=mnn`` (the distance is the descriptor's, L2 or Hamming).
+
+    Attributes:
+        ratio: None (the paper's plain cross-check) or Lowe's ratio test in both directions
+            (:func:`~semavoid.eval.matching.mutual_nn_match`), e.g. 0.9.
+    """
 
     name: str = "mnn"
+    ratio: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.ratio is not None and not 0 < self.ratio <= 1:
+            raise ConfigError(f"matcher.ratio must be null or in (0, 1], got {self.ratio}")
 
 
 class MutualNNMatcher(Matcher):
@@ -89,15 +100,21 @@ class MutualNNMatcher(Matcher):
 
     Args:
         metric: ``"l2"`` or ``"hamming"``, the feature method's ``metric``.
+        ratio: None, or the ratio test's threshold.
     """
 
     name = "mnn"
 
-    def __init__(self, metric: str = "l2"):
+    def __init__(self, metric: str = "l2", ratio: float | None = None):
         self.metric = str(metric)
+        self.ratio = None if ratio is None else float(ratio)
 
     def match(self, f0: Features, f1: Features, size0: ImageSize, size1: ImageSize) -> np.ndarray:
-        return mutual_nn_match(f0.descriptors, f1.descriptors, self.metric)
+        return mutual_nn_match(f0.descriptors, f1.descriptors, self.metric, self.ratio)
+
+    @property
+    def label(self) -> str:
+        return self.name if self.ratio is None else f"{self.name}(ratio {self.ratio:g})"
 
 
 # builder(validated config, feature method, features config mapping) -> Matcher
@@ -132,7 +149,7 @@ def register_matcher(name: str, schema: type) -> Callable[[MatcherBuilder], Matc
 
 @register_matcher("mnn", MNNConfig)
 def _build_mnn(conf: MNNConfig, method: FeatureMethod, spec: Mapping[str, Any]) -> Matcher:
-    return MutualNNMatcher(method.metric)
+    return MutualNNMatcher(method.metric, conf.ratio)
 
 
 def build_matcher(

@@ -24,19 +24,32 @@ def _distances(d0: torch.Tensor, d1: torch.Tensor, metric: str) -> torch.Tensor:
     raise ValueError(f"metric must be 'l2' or 'hamming', got {metric!r}")
 
 
-def mutual_nn_match(desc0: np.ndarray, desc1: np.ndarray, metric: str = "l2") -> np.ndarray:
-    """Mutual nearest neighbours between two descriptor sets.
+def mutual_nn_match(desc0: np.ndarray, desc1: np.ndarray, metric: str = "l2", ratio: float | None = None) -> np.ndarray:
+    """Mutual nearest neighbours between two descriptor sets, optionally with Lowe's ratio test.
 
     Args:
         desc0: ``(D,N0)`` descriptors (float, or uint8 bytes for ``hamming``).
         desc1: ``(D,N1)``.
         metric: ``"l2"`` or ``"hamming"``.
+        ratio: None (the paper's plain cross-check), or keep a mutual pair only if, in both directions, its distance
+            is at most ``ratio`` times the distance to the second-nearest neighbour (Lowe's test on distances, as
+            hloc's ``NN-ratio`` and COLMAP's ``max_ratio``). Both directions: the matches of ``(b, a)`` are those
+            of ``(a, b)`` swapped. Dense detectors put keypoints one or two pixels apart, whose descriptors are
+            nearly equal: the test drops the pairs that could as well have been matched to a neighbour.
 
     Returns:
         ``(M,2)`` int64 index pairs ``(i0, i1)``, each the other's nearest neighbour (ties to the lower index).
+
+    Example:
+        >>> d0 = np.array([[0.0, 1.0]])
+        >>> d1 = np.array([[0.1, 0.95, 1.045]])  # 1.0 lies almost as near 0.95 as 1.045: ambiguous
+        >>> mutual_nn_match(d0, d1).tolist(), mutual_nn_match(d0, d1, ratio=0.8).tolist()
+        ([[0, 0], [1, 2]], [[0, 0]])
     """
     if desc0.ndim != 2 or desc1.ndim != 2 or desc0.shape[0] != desc1.shape[0]:
         raise ValueError(f"descriptors must be (D,N0) and (D,N1) with the same D, got {desc0.shape}, {desc1.shape}")
+    if ratio is not None and not 0 < ratio <= 1:
+        raise ConfigError(f"the ratio test's ratio must be in (0, 1], got {ratio}")
     if desc0.shape[0] == 0:
         raise ConfigError(
             "the feature method has no descriptor (D=0); matching benchmarks need one, e.g. "
@@ -47,16 +60,27 @@ def mutual_nn_match(desc0: np.ndarray, desc1: np.ndarray, metric: str = "l2") ->
     t0 = torch.from_numpy(np.ascontiguousarray(desc0))
     t1 = torch.from_numpy(np.ascontiguousarray(desc1))
     n0, n1 = desc0.shape[1], desc1.shape[1]
-    nn01 = torch.empty(n0, dtype=torch.long)
-    best10 = torch.full((n1,), float("inf"))
+    nn01, first01, second01 = (torch.empty(n0, dtype=torch.long), torch.empty(n0), torch.full((n0,), float("inf")))
+    first10, second10 = torch.full((n1,), float("inf")), torch.full((n1,), float("inf"))
     nn10 = torch.zeros(n1, dtype=torch.long)
     # row blocks bound the memory of the distance matrix (20k x 20k floats would be 1.6 GB)
     for start in range(0, n0, _BLOCK):
         dist = _distances(t0[:, start : start + _BLOCK], t1, metric)
-        nn01[start : start + len(dist)] = dist.argmin(1)
-        val, idx = dist.min(0)
-        better = val < best10
-        best10[better], nn10[better] = val[better], idx[better] + start
+        rows = slice(start, start + len(dist))
+        top = dist.topk(min(2, n1), dim=1, largest=False)
+        nn01[rows], first01[rows] = top.indices[:, 0], top.values[:, 0]
+        if n1 > 1:
+            second01[rows] = top.values[:, 1]
+        col = dist.topk(min(2, len(dist)), dim=0, largest=False)
+        val, idx = col.values[0], col.indices[0]
+        block_second = col.values[1] if len(dist) > 1 else torch.full_like(val, float("inf"))
+        better = val < first10
+        # the two smallest of {first, second} and this block's two smallest
+        second10 = torch.minimum(torch.maximum(first10, val), torch.minimum(second10, block_second))
+        first10[better], nn10[better] = val[better], idx[better] + start
     i0 = torch.arange(n0)
-    mutual = nn10[nn01] == i0
-    return torch.stack([i0[mutual], nn01[mutual]], 1).numpy().astype(np.int64)
+    keep = nn10[nn01] == i0
+    if ratio is not None:
+        j = nn01
+        keep &= (first01 <= ratio * second01) & (first10[j] <= ratio * second10[j])
+    return torch.stack([i0[keep], nn01[keep]], 1).numpy().astype(np.int64)
