@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import json
 
+import kornia.core.download
 import kornia.feature as KF
 import numpy as np
 import pytest
@@ -58,9 +59,10 @@ def offline(hub, monkeypatch):
     """Any download fails, as it does offline (kornia reads cached files through this function too)."""
 
     def no_network(url, *args, **kwargs):
-        raise OSError(f"no network for {url}")
+        raise OSError(f"no network for {getattr(url, 'full_url', url)}")
 
     monkeypatch.setattr(torch.hub, "load_state_dict_from_url", no_network)
+    monkeypatch.setattr(kornia.core.download, "urlopen", no_network)  # kornia's own fetch, before torch's
 
 
 def _features(n: int, seed: int, dim: int = 128, size: int = 64) -> Features:
@@ -105,7 +107,8 @@ def test_matches_are_kornias_lightgluematcher_on_the_same_weights(disk_lg, hub):
             torch.from_numpy(f0.descriptors.T), torch.from_numpy(f1.descriptors.T), *lafs, (64, 64), (64, 64)
         )
     np.testing.assert_array_equal(m, idx.numpy())
-    assert ours.identity()["weights"].endswith("disk_lightglue_v0-1_arxiv-pth") and ours.label == "lightglue:disk"
+    assert ours.identity()["weights"] == "kornia:disk" and ours.label == "lightglue:disk"
+    assert ours.identity()["weights_sha1"] == LightGlueMatcher("disk", weights=str(disk_lg)).identity()["weights_sha1"]
     assert ours.match(_features(1, 2), f1, (64, 64), (64, 64)).shape == (0, 2)
     with pytest.raises(ConfigError, match="take 128-D descriptors, the features have 64-D"):
         ours.match(_features(5, 3, dim=64), f1, (64, 64), (64, 64))
@@ -171,11 +174,12 @@ def test_unusable_or_unknown_weights_and_options_fail_in_one_line(disk_lg):
 
 
 def test_missing_weight_files_name_the_url(offline, tmp_path):
-    with pytest.raises(MissingResourceError, match=f"not found: matcher.weights=.*nope.pth.*{DISK_URL}") as e:
+    with pytest.raises(MissingResourceError, match="not found: matcher.weights=.*nope.pth.*official key layout") as e:
         LightGlueMatcher("disk", weights=str(tmp_path / "nope.pth"))
-    assert "\n" not in str(e.value)
-    with pytest.raises(MissingResourceError, match=f"are not cached and could not be downloaded.*Download {DISK_URL}"):
-        LightGlueMatcher("disk")  # weights=null, nothing cached, offline
+    assert "\n" not in str(e.value) and "matcher.weights=null" in str(e.value)
+    with pytest.raises(MissingResourceError, match=f"are not cached and could not be downloaded.*'{DISK_URL}'") as e:
+        LightGlueMatcher("disk")  # weights=null, nothing cached, offline: kornia's URL and cache path
+    assert "\n" not in str(e.value) and str(hub_cache_dir() / "disk_lightglue_v0-1_arxiv-pth") in str(e.value)
 
 
 @pytest.fixture()

@@ -1,12 +1,15 @@
 """``matcher=lightglue``: kornia's LightGlue network with the weights trained for the compared local feature.
 
 The network is kornia's ``LightGlue`` called as kornia's ``LightGlueMatcher`` calls it (keypoints unchanged, pixel
-centres at integers, and the image size ``(W, H)`` of each image), built from kornia's configuration of those
-weights; the weights are read by semavoid, so a missing file is a one-line error naming its URL, and a local file in
-the official layout (cvg/LightGlue's ``self_attn.<i>`` / ``cross_attn.<i>`` keys, XFeat's ``matcher.`` prefix)
-loads strictly. Which weights: ``matcher.features``, else the features config's ``lightglue`` key, else the one
-trained for the compared method (:func:`lightglue_features_of`): a student that kept its base detector's descriptors
-is matched with that detector's weights.
+centres at integers, and the image size ``(W, H)`` of each image). ``matcher.weights=null`` is kornia's own
+``LightGlue(features)``, pretrained file, mirrors and torch hub cache included (offline, a one-line error repeats
+kornia's URL and cache path); what kornia lacks is loading a file of one's own, so ``matcher.weights=<file>`` builds
+kornia's architecture of those weights and loads the file strictly in the official layout (cvg/LightGlue's
+``self_attn.<i>`` / ``cross_attn.<i>`` keys, XFeat's ``matcher.`` prefix).
+
+Which weights: ``matcher.features``, else the features config's ``lightglue`` key, else the one trained for the
+compared method (:func:`lightglue_features_of`): a student that kept its base detector's descriptors is matched with
+that detector's weights.
 """
 
 from __future__ import annotations
@@ -20,7 +23,6 @@ from urllib.parse import urlparse
 
 import numpy as np
 import torch
-from kornia.core.download import hf_url
 from kornia.feature import LightGlue
 
 from ..detectors import ALIKEDDetector, DISKDetector, SuperPointDetector, XFeatDetector
@@ -30,7 +32,7 @@ from ..features.dense import DetectorFeatures
 from ..features.descriptors import DeDoDeDescriptor, OwnDescriptor
 from ..features.kornia_native import AlikedFeatures, DiskFeatures, KeyNetAffNetHardNetFeatures, XFeatFeatures
 from ..features.opencv import SiftFeatures
-from ..io.weights import hub_cache_dir, read_named_weights, read_weights, state_sha1
+from ..io.weights import hub_cache_dir, read_weights, state_sha1
 from .matchers import ImageSize, Matcher, register_matcher
 
 __all__ = [
@@ -105,29 +107,6 @@ def lightglue_features_of(method: FeatureMethod) -> str | None:
     return None
 
 
-def _pretrained_sources(features: str) -> tuple[str, list[str]]:
-    """kornia's cache file name and download URLs of the weights ``features`` (as ``kornia.feature.LightGlue``)."""
-    conf = LightGlue.features[features]
-    fname = f"{conf['weights']}_{LightGlue.version}.pth".replace(".", "-")
-    stem = "doghardnet" if features == "dog_affnet_hardnet" else features.replace("-", "_")
-    # kornia's file name and its mirror's (keynet's mirror file is spelt "lightlue")
-    mirrors = {
-        "keynet_affnet_hardnet": ("keynet_affnet_hardnet_lightglue.pth", "keynet_affnet_hardnet_lightlue.pth"),
-        "dedodeb": ("dedodeb_lightglue.pth", "dedodeb_lightglue.pth"),
-        "dedodeg": ("dedodeg_lightglue.pth", "dedodeg_lightglue.pth"),
-    }
-    if features in mirrors:
-        fname, mirror = mirrors[features]
-        return fname, [hf_url("lightglue", fname), f"https://cmp.felk.cvut.cz/~mishkdmy/models/{mirror}"]
-    if features == "xfeat":
-        fname = "xfeat-lighterglue.pt"
-        return fname, [
-            hf_url("lightglue", fname),
-            "https://github.com/verlab/accelerated_features/raw/main/weights/" + fname,
-        ]
-    return fname, [hf_url("lightglue", f"{stem}_lightglue.pth"), LightGlue.url.format(LightGlue.version, stem)]
-
-
 def _from_official(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The official key layout (``self_attn.<i>.``, ``cross_attn.<i>.``, XFeat's ``matcher.`` prefix) -> kornia's."""
     out = {}
@@ -144,19 +123,33 @@ def official_state(net: LightGlue) -> dict[str, torch.Tensor]:
     }
 
 
-def _read(features: str, weights: str | None) -> tuple[dict[str, torch.Tensor], str]:
-    """The state dict of ``weights`` (None: kornia's pretrained ``features`` weights) and where it came from."""
-    fname, urls = _pretrained_sources(features)
-    if weights is None:
-        if (cached := hub_cache_dir() / fname).is_file():  # where kornia's own LightGlue(features) caches it
-            return read_weights(str(cached), f"LightGlue {features}"), str(cached)
-        return read_named_weights(urls, f"LightGlue {features}")
+def _read_local(features: str, weights: str) -> dict[str, torch.Tensor]:
+    """The state dict of a local file / URL ``weights`` (what kornia cannot load: a file of one's own)."""
     if urlparse(weights).scheme not in ("http", "https") and not Path(weights).is_file():
         raise MissingResourceError(
-            f"LightGlue weights not found: matcher.weights={weights!r}; the official {features!r} weights are at "
-            f"{urls[-1]} (or set matcher.weights=null to fetch them into {hub_cache_dir()})"
+            f"LightGlue weights not found: matcher.weights={weights!r}; give a file with {features!r} weights in the "
+            f"official key layout (cvg/LightGlue's releases), or set matcher.weights=null for kornia's pretrained "
+            f"ones (downloaded into {hub_cache_dir()})"
         )
-    return read_weights(weights, f"LightGlue {features}"), weights
+    return read_weights(weights, f"LightGlue {features}")
+
+
+def _pretrained(features: str, options: Mapping[str, float]) -> LightGlue:
+    """kornia's ``LightGlue(features)``: its pretrained file through the torch hub cache (downloaded on first use)."""
+    try:
+        net = LightGlue(features, **options)
+    except (RuntimeError, OSError) as exc:  # kornia's downloader: every source failed (offline, proxy, 404)
+        reason = " ".join(str(exc).split())
+        raise MissingResourceError(
+            f"LightGlue {features!r} weights are not cached and could not be downloaded ({reason}); fetch that URL "
+            "to that cache path on a machine with internet, or give a local copy as matcher.weights=<file>"
+        ) from None
+    if net.training:  # kornia leaves a model whose file lacks learned weights in training mode
+        raise DataError(
+            f"kornia's cached LightGlue {features!r} file lacks learned weights; delete it from {hub_cache_dir()} "
+            "to download it again"
+        )
+    return net
 
 
 def _load(net: LightGlue, state: Mapping[str, torch.Tensor], source: str, features: str) -> None:
@@ -190,8 +183,9 @@ class LightGlueMatcher(Matcher):
     Raises:
         ConfigError: unknown weights, or weights that need keypoint scales/orientations.
         MissingResourceError: a missing local file, or the pretrained file neither cached nor downloadable (the
-            message names the URL).
-        DataError: a file that is not LightGlue weights of ``features`` in the official layout.
+            message names kornia's URL and cache path).
+        DataError: a file that is not LightGlue weights of ``features`` in the official layout, or kornia's cached
+            file lacking learned weights.
     """
 
     name = "lightglue"
@@ -216,11 +210,14 @@ class LightGlueMatcher(Matcher):
             raise ConfigError(f"unknown LightGlue weights {features!r}; valid: {', '.join(USABLE)}")
         options = {"filter_threshold": filter_threshold, "depth_confidence": depth_confidence}
         options["width_confidence"] = width_confidence
-        preset = {k: v for k, v in LightGlue.features[features].items() if k != "weights"}
-        # features=None: kornia builds the architecture and downloads nothing; the weights are read below
-        net = LightGlue(None, **(preset | {k: float(v) for k, v in options.items() if v is not None}))
-        state, self.source = _read(features, None if weights is None else str(weights))
-        _load(net, state, self.source, features)
+        options = {k: float(v) for k, v in options.items() if v is not None}
+        if weights is None:
+            net, self.source = _pretrained(features, options), f"kornia:{features}"
+        else:
+            preset = {k: v for k, v in LightGlue.features[features].items() if k != "weights"}
+            # features=None: kornia builds the architecture and downloads nothing; the file is loaded below
+            net, self.source = LightGlue(None, **(preset | options)), str(weights)
+            _load(net, _read_local(features, self.source), self.source, features)
         self.features, self.weights, self.device = features, weights, torch.device(device)
         self.net = net.eval().to(self.device)
         self._sha1 = state_sha1(self.net)
@@ -247,7 +244,8 @@ class LightGlueMatcher(Matcher):
         return pred["matches"][0].cpu().numpy().astype(np.int64).reshape(-1, 2)
 
     def identity_value(self, name: str, value: Any) -> Any:
-        # what the arguments resolved to: the weight file read, kornia's preset for an option left at None
+        # what the arguments resolved to: the weight file read (kornia:<name> for kornia's pretrained one, whose
+        # content weights_sha1 records), kornia's preset for an option left at None
         if name in ("features", "weights"):
             return self.features if name == "features" else self.source
         if name in ("filter_threshold", "depth_confidence", "width_confidence"):
