@@ -22,6 +22,7 @@ OPTIONAL: dict[str, tuple[str, str]] = {
     "onnx": ("onnx", "export"),
     "onnxruntime": ("onnxruntime", "export"),
     "pycolmap": ("pycolmap", "maps"),
+    "poselib": ("poselib", "geometry"),
     "ultralytics": ("ultralytics", "seg"),
     "skimage": ("scikit-image", "matching"),
     "tensorboard": ("tensorboard", "tensorboard"),

@@ -14,7 +14,8 @@ from semavoid.errors import ConfigError
 from semavoid.eval.avoidance_data import read_voc_labels, voc_colormap
 from semavoid.eval.bench_avoidance import on_mask_stats
 from semavoid.eval.cache import FeatureCache
-from semavoid.eval.homography import corner_error, estimate_homography, match_accuracy, reprojection_errors, warp_points
+from semavoid.eval.geometry import estimate_homography
+from semavoid.eval.homography import corner_error, match_accuracy, reprojection_errors, warp_points
 from semavoid.eval.matching import mutual_nn_match
 from semavoid.eval.registry import BENCHMARKS, get_benchmark
 from semavoid.eval.report import comparison_table

@@ -13,9 +13,9 @@ import pytest
 from semavoid.errors import DataError, MissingResourceError
 from semavoid.eval.bench_relpose import RelPoseConfig, run_relpose
 from semavoid.eval.cache import FeatureCache
+from semavoid.eval.geometry import estimate_relative_pose
 from semavoid.eval.pose import (
     accuracy_at,
-    estimate_relative_pose,
     mean_average_accuracy,
     pose_error_deg,
     rotation_error_deg,

@@ -120,7 +120,7 @@ def test_sequences_are_checked_and_named(tmp_path):
     for s in "AB":
         (tmp_path / s / "rgb").mkdir(parents=True)
     seq = f"{{root: {tmp_path / 'A' / 'rgb'}, trajectory: t.txt}}"
-    with pytest.raises(ConfigError, match="Key 'trajectry' not in 'TrajectorySequence'"):
+    with pytest.raises(ConfigError, match=r"trajectry: unknown option; valid keys: \['root', 'trajectory'"):
         _relpose_conf(["+benchmark=wildslam", "benchmark.sequences=[{root: a, trajectry: b}]"], tmp_path)
     conf, _ = _relpose_conf(["+benchmark=wildslam", f"benchmark.sequences=[{seq}, {seq}]"], tmp_path)
     with pytest.raises(ConfigError, match="both named 'A'"):

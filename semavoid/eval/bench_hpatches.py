@@ -16,7 +16,8 @@ import numpy as np
 from ..errors import ConfigError, DataError, MissingResourceError
 from ..io.images import file_source, load_rgb
 from .cache import FeatureCache
-from .homography import PIXEL_CONVENTION, corner_error, estimate_homography, match_accuracy, reprojection_errors
+from .geometry import Estimator, estimate_homography, require_estimator
+from .homography import PIXEL_CONVENTION, corner_error, match_accuracy, reprojection_errors
 from .hpatches_sequences import HPATCHES_SEQUENCES, SEQUENCE_SETS
 from .matchers import Matcher, MutualNNMatcher, image_size
 from .registry import BenchmarkResult, register_benchmark
@@ -38,7 +39,10 @@ class HPatchesConfig:
             ``d2net108`` (those folders less the 8 high-resolution sequences D2-Net removes) or a list of names.
         exclude: names dropped from ``all`` / ``d2net108``.
         thresholds: pixels at which ``mma@t`` and ``mha@t`` are reported.
-        magsac_threshold, magsac_confidence, magsac_max_iters: ``cv2.findHomography(method=USAC_MAGSAC)``.
+        estimator: the robust estimator of the homography (:mod:`semavoid.eval.geometry`): ``opencv``
+            (``cv2.findHomography(method=USAC_MAGSAC)``, the default), ``poselib`` or ``pycolmap``.
+        magsac_threshold, magsac_confidence, magsac_max_iters: its reprojection threshold (pixels), confidence and
+            iterations (named after MAGSAC, the default's; every estimator reads them).
         max_keypoints: the budget of every feature method.
     """
 
@@ -46,10 +50,14 @@ class HPatchesConfig:
     sequences: Any = "all"
     exclude: list[str] = field(default_factory=list)
     thresholds: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])
+    estimator: Estimator = Estimator.opencv
     magsac_threshold: float = 3.0
     magsac_confidence: float = 0.9999
     magsac_max_iters: int = 10000
     max_keypoints: int = 5000
+
+    def __post_init__(self) -> None:
+        self.estimator = require_estimator(self.estimator, "benchmark.estimator")
 
 
 def read_homography(path: Path) -> np.ndarray:
@@ -138,6 +146,7 @@ def run_hpatches(
                 threshold=conf.magsac_threshold,
                 confidence=conf.magsac_confidence,
                 max_iters=conf.magsac_max_iters,
+                estimator=conf.estimator,
             )
             err = corner_error(H_est, H, w, h)
             acc_curves.append(acc)
@@ -165,5 +174,6 @@ def run_hpatches(
     }
     selection = conf.sequences if isinstance(conf.sequences, str) or conf.sequences is None else "list"
     info = {"sequences": len(seqs), "sequence_set": selection or "all", "pixel_convention": PIXEL_CONVENTION}
+    info["estimator"] = str(conf.estimator)
     info |= {"matcher": matcher.label, "matcher_settings": matcher.identity()}
     return BenchmarkResult(metrics, rows, curves, info)

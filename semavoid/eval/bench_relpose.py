@@ -1,4 +1,5 @@
-"""Relative-pose benchmark: mutual-NN matches -> essential matrix (MAGSAC++) -> pose error against ground truth.
+"""Relative-pose benchmark: matches -> robust essential matrix (``benchmark.estimator``, default OpenCV's MAGSAC++)
+-> pose error against ground truth.
 
 The error of a pair is max(rotation error, translation-direction error) in degrees, a failed estimate counts as
 infinitely wrong. ``acc@t`` is the fraction of pairs below ``t`` degrees (the paper's "mAA@t"), ``maa@t`` the IMC /
@@ -18,8 +19,9 @@ import numpy as np
 from ..errors import ConfigError
 from ..io.images import file_source, load_rgb
 from .cache import FeatureCache
+from .geometry import Estimator, estimate_relative_pose, require_estimator
 from .matchers import Matcher, MutualNNMatcher, image_size
-from .pose import accuracy_at, estimate_relative_pose, rotation_error_deg, translation_error_deg
+from .pose import accuracy_at, rotation_error_deg, translation_error_deg
 from .registry import BenchmarkResult, register_benchmark
 from .relpose_data import PosePair, read_imc_pairs, read_pairs_file
 from .relpose_metrics import relpose_metrics
@@ -50,8 +52,10 @@ class RelPoseConfig:
         gap: ``trajectory``: frame offset of a pair.
         min_baseline: ``trajectory``: minimum camera-centre distance of a pair (trajectory units).
         max_pairs: evaluate at most this many pairs, evenly spread over the list (None = all).
+        estimator: the robust estimator (:mod:`semavoid.eval.geometry`): ``opencv`` (MAGSAC++, the default),
+            ``poselib`` or ``pycolmap``.
         ransac_threshold: inlier threshold in pixels.
-        ransac_confidence, ransac_max_iters: MAGSAC++ settings.
+        ransac_confidence, ransac_max_iters: the estimator's confidence and iterations.
         thresholds: degrees at which ``acc@t`` (and, for integer ``t``, ``maa@t``) is reported.
         imc_pairs: ``covisible`` (the pairs of ``keys-th-0.1.npy``, as IMC-2021 scores) or ``all`` image pairs.
         max_keypoints: the budget of every feature method (2000 as the paper on Wild-SLAM; 8000 for IMC).
@@ -68,12 +72,16 @@ class RelPoseConfig:
     gap: int = 30
     min_baseline: float = 0.10
     max_pairs: int | None = None
+    estimator: Estimator = Estimator.opencv
     ransac_threshold: float = 1.0
     ransac_confidence: float = 0.99999
     ransac_max_iters: int = 10000
     thresholds: list[float] = field(default_factory=lambda: [1.0, 5.0, 10.0])
     max_keypoints: int = 2000
     imc_pairs: str = "covisible"
+
+    def __post_init__(self) -> None:
+        self.estimator = require_estimator(self.estimator, "benchmark.estimator")
 
 
 def _check(conf: RelPoseConfig) -> None:
@@ -144,6 +152,7 @@ def _evaluate_pair(cache: FeatureCache, pair: PosePair, matcher: Matcher, conf: 
         conf.ransac_threshold,
         conf.ransac_confidence,
         conf.ransac_max_iters,
+        conf.estimator,
     )
     if est is None:
         err_R = err_t = float("inf")
@@ -224,6 +233,7 @@ def run_relpose(
         "matcher": matcher.label,
         "matcher_settings": matcher.identity(),
         "ransac": {
+            "estimator": str(conf.estimator),
             "threshold_px": conf.ransac_threshold,
             "confidence": conf.ransac_confidence,
             "max_iters": conf.ransac_max_iters,

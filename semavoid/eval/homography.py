@@ -2,9 +2,10 @@
 
 - MMA@t: per pair, the fraction of mutual-NN matches whose reprojection error under the ground-truth homography
   (image 1 -> image k) is ``<= t`` pixels; a pair without matches scores 0. Mean over pairs.
-- MHA@t: per pair, a homography is estimated with OpenCV's USAC_MAGSAC; the four corners ``(0,0), (W-1,0), (0,H-1),
-  (W-1,H-1)`` of image 1 are mapped with the estimate and the ground truth; the pair is correct when the mean corner
-  distance is ``<= t`` pixels. No estimate (fewer than 4 matches, or MAGSAC fails) is an error of infinity.
+- MHA@t: per pair, a homography is estimated (:func:`semavoid.eval.geometry.estimate_homography`, by default
+  OpenCV's USAC_MAGSAC); the four corners ``(0,0), (W-1,0), (0,H-1), (W-1,H-1)`` of image 1 are mapped with the
+  estimate and the ground truth; the pair is correct when the mean corner distance is ``<= t`` pixels. No estimate
+  (fewer than 4 matches, or the estimator fails) is an error of infinity.
 
 Both thresholds are inclusive, as in ALIKE's (and D2-Net's) HPatches code: keypoints on whole pixels often have
 errors of exactly 1, 2, 3 px, which ``< t`` would count one threshold later.
@@ -24,7 +25,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import cv2
 import numpy as np
 
 __all__ = [
@@ -32,7 +32,6 @@ __all__ = [
     "warp_points",
     "reprojection_errors",
     "match_accuracy",
-    "estimate_homography",
     "corner_error",
 ]
 
@@ -59,23 +58,6 @@ def match_accuracy(errors: np.ndarray, thresholds: Sequence[float]) -> dict[floa
     """``{t: fraction of errors <= t}``; no match at all gives 0 for every threshold."""
     errors = np.asarray(errors, float)
     return {float(t): float((errors <= t).mean()) if errors.size else 0.0 for t in thresholds}
-
-
-def estimate_homography(
-    kp0: np.ndarray, kp1: np.ndarray, *, threshold: float, confidence: float, max_iters: int
-) -> np.ndarray | None:
-    """USAC_MAGSAC homography ``(3,3)`` mapping ``kp0`` to ``kp1`` (``(M,2)`` each), or None if it cannot be found."""
-    if len(kp0) < 4:
-        return None
-    H, _ = cv2.findHomography(
-        np.asarray(kp0, np.float64),
-        np.asarray(kp1, np.float64),
-        method=cv2.USAC_MAGSAC,
-        ransacReprojThreshold=float(threshold),
-        maxIters=int(max_iters),
-        confidence=float(confidence),
-    )
-    return None if H is None or H.shape != (3, 3) or not np.isfinite(H).all() else H
 
 
 def corner_error(H_est: np.ndarray | None, H_gt: np.ndarray, width: int, height: int) -> float:

@@ -1,7 +1,8 @@
 # HPatches sequences (https://github.com/hpatches/hpatches-dataset, hpatches-sequences-release.tar.gz):
 # root/<seq>/1.ppm..6.ppm and root/<seq>/H_1_2..H_1_6. Pairs (1, k), k = 2..6, at full resolution (never resized).
 # MMA@t: fraction of mutual-NN matches with reprojection error <= t px under the GT homography, mean over pairs.
-# MHA@t: fraction of pairs whose USAC_MAGSAC homography maps the 4 corners within t px (mean corner error <= t).
+# MHA@t: fraction of pairs whose estimated homography (benchmark.estimator, USAC_MAGSAC by default) maps the 4
+# corners within t px (mean corner error <= t).
 # Both inclusive, as ALIKE's / D2-Net's HPatches code.
 name: hpatches
 root: ""
@@ -12,7 +13,10 @@ root: ""
 sequences: all
 exclude: []
 thresholds: [1, 3, 5]
-# USAC_MAGSAC (passed to cv2.findHomography by keyword)
+# the robust estimator of MHA's homography: opencv (cv2.findHomography(method=USAC_MAGSAC), the paper's and every
+# documented figure) | poselib | pycolmap (LO-RANSAC; pip install "semavoid[geometry]"). The magsac_* keys are its
+# reprojection threshold (px), confidence and iterations whichever estimator runs.
+estimator: opencv
 magsac_threshold: 3.0
 magsac_confidence: 0.9999
 magsac_max_iters: 10000

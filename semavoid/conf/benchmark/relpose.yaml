@@ -1,7 +1,8 @@
-# Relative pose from two views: mutual-NN matches -> essential matrix with OpenCV USAC_MAGSAC on normalised
-# coordinates -> recoverPose. Error of a pair = max(rotation angle error, translation direction angle error, sign-
-# invariant) in degrees; a failed estimate is infinitely wrong. acc@t = fraction of pairs with error < t degrees
-# (what the paper calls "mAA@t"); maa@t = mean of acc@1..acc@t (IMC 2021's mAA), for integer t.
+# Relative pose from two views: mutual-NN matches -> essential matrix (benchmark.estimator, default OpenCV
+# USAC_MAGSAC on normalised coordinates) -> recoverPose. Error of a pair = max(rotation angle error, translation
+# direction angle error, sign-invariant) in degrees; a failed estimate is infinitely wrong. acc@t = fraction of
+# pairs with error < t degrees (what the paper calls "mAA@t"); maa@t = mean of acc@1..acc@t (IMC 2021's mAA), for
+# integer t.
 # format: imc        -> root/<scene>/set_100/{images/, calibration/calibration_<stem>.h5, new-vis-pairs/keys-th-0.1.npy}
 #         pairs      -> pairs_file (SuperGlue/LoFTR text format: name0 name1 rot0 rot1 K0(9) K1(9) T_0to1(16)), images
 #         trajectory -> root (frames, sorted by name), trajectory (TUM camera-to-world), intrinsics [fx, fy, cx, cy];
@@ -22,6 +23,10 @@ intrinsics: null
 gap: 30
 min_baseline: 0.10
 max_pairs: null
+# the robust estimator of the essential matrix: opencv (USAC_MAGSAC = MAGSAC++ on normalised coordinates, then
+# recoverPose; every documented figure) | poselib | pycolmap (LO-RANSAC; pip install "semavoid[geometry]").
+# The threshold is in pixels for each, read its own way: compare estimators at their own tuned thresholds.
+estimator: opencv
 ransac_threshold: 1.0
 ransac_confidence: 0.99999
 ransac_max_iters: 10000
