@@ -171,10 +171,12 @@ def select_keypoints(
     return xy, top
 
 
-def _pixel_index(keypoints: Tensor, h: int, w: int) -> Tensor:
+def _on_mask(keypoints: Tensor, mask: Tensor) -> Tensor:
+    """Bool ``(B,K)``: whether ``mask`` ``(B,H,W)`` is set at each keypoint's nearest pixel (clipped to the image)."""
+    _, h, w = mask.shape
     x = keypoints[..., 0].round().long().clamp(0, w - 1)
     y = keypoints[..., 1].round().long().clamp(0, h - 1)
-    return y * w + x
+    return mask.flatten(1).gather(1, y * w + x)
 
 
 def on_mask_fraction(keypoints: Tensor, scores: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
@@ -186,15 +188,15 @@ def on_mask_fraction(keypoints: Tensor, scores: Tensor, mask: Tensor) -> tuple[T
         mask: bool ``(B,H,W)``.
 
     Returns:
-        ``(fraction (B,), count (B,))``; the fraction is NaN for an image without valid keypoints.
+        ``(fraction (B,), count (B,))``; the fraction is NaN for an image without valid keypoints. It is computed in
+        the keypoints' floating dtype, at least float32 (float64 keypoints, as the numpy adapter
+        :func:`semavoid.metrics.on_mask_stats` passes, give the exact float64 ratio).
     """
-    m = _as_maps(mask).bool()
-    b, h, w = m.shape
-    on = m.flatten(1).gather(1, _pixel_index(keypoints, h, w))
+    on = _on_mask(keypoints, _as_maps(mask).bool())
     valid = scores > float("-inf")  # -inf marks padding; a +inf score is a real keypoint
     count = (on & valid).sum(dim=1)
-    total = valid.sum(dim=1)
-    frac = count.float() / total.float().where(total > 0, torch.full_like(total.float(), float("nan")))
+    total = valid.sum(dim=1).to(torch.promote_types(keypoints.dtype, torch.float32))
+    frac = count.to(total.dtype) / total.where(total > 0, torch.full_like(total, float("nan")))
     return frac, count
 
 
@@ -217,9 +219,7 @@ def kept_fraction(
     Returns:
         ``(B,)`` float; NaN for an image where the teacher has no unmasked keypoint.
     """
-    m = _as_maps(mask).bool()
-    _, h, w = m.shape
-    t_on = m.flatten(1).gather(1, _pixel_index(teacher_kps, h, w))
+    t_on = _on_mask(teacher_kps, _as_maps(mask).bool())
     t_valid = (teacher_scores > float("-inf")) & ~t_on
     d = torch.cdist(teacher_kps.float(), student_kps.float())
     d = d.masked_fill(~(student_scores > float("-inf"))[:, None, :], float("inf"))

@@ -4,8 +4,15 @@ Below the callbacks, the distillation module and the evaluation in the package l
 :mod:`semavoid.keypoints`), so each of them accumulates here and none imports another for it:
 
 * :func:`avoidance_batch_stats`: per-image on-mask fractions of the top-k keypoints and the ``kept`` fraction;
+* :func:`on_mask_stats`: the same on-mask fraction of one image's keypoints given as numpy arrays (the avoidance
+  benchmark's features);
 * :class:`AvoidanceMetric`: their NaN-aware means over a validation or evaluation set;
 * :class:`MaskedKLMean`: the validation KL, a mean over the images that have a target.
+
+Both compute the fractions with :func:`~semavoid.keypoints.on_mask_fraction` and
+:func:`~semavoid.keypoints.kept_fraction`, so validation, the held-out summary and the avoidance benchmark share one
+definition of "on the mask"; what differs between them (keypoint selection, budgets, images) are their parameters
+(docs/evaluation.md, "Measured on the demo's data").
 
 ``update`` never copies to the host; ``compute`` gathers the sums of every process once (``dist_reduce_fx="sum"``).
 """
@@ -16,13 +23,21 @@ import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor
 from torchmetrics import Metric
 
 from .keypoints import kept_fraction, on_mask_fraction, select_keypoints
 
-__all__ = ["AvoidanceMetric", "MaskedKLMean", "avoidance_batch_stats", "avoidance_keys", "compute_on_every_process"]
+__all__ = [
+    "AvoidanceMetric",
+    "MaskedKLMean",
+    "avoidance_batch_stats",
+    "avoidance_keys",
+    "compute_on_every_process",
+    "on_mask_stats",
+]
 
 
 def avoidance_keys(ks: Sequence[int], *, teacher: bool = True) -> list[str]:
@@ -73,6 +88,24 @@ def avoidance_batch_stats(
             out[f"teacher_on_mask@{k}"], out[f"teacher_count@{k}"] = on_mask_fraction(t_kp[:, :k], t_sc[:, :k], mask)
             out[f"kept@{k}"] = kept_fraction(t_kp[:, :k], t_sc[:, :k], s_kp[:, :k], s_sc[:, :k], mask, radius)
     return out
+
+
+def on_mask_stats(keypoints: np.ndarray, mask: np.ndarray) -> tuple[float, int]:
+    """Fraction and number of one image's keypoints whose nearest pixel is set in ``mask``.
+
+    :func:`~semavoid.keypoints.on_mask_fraction` for numpy arrays, in float64 (the exact ratio).
+
+    Args:
+        keypoints: ``(N,2)`` x,y pixels, all valid (e.g. a feature method's top-k).
+        mask: bool ``(H,W)``.
+
+    Returns:
+        ``(fraction, count)``; the fraction is NaN when there are no keypoints.
+    """
+    kp = torch.from_numpy(np.asarray(keypoints, dtype=np.float64).reshape(1, -1, 2))
+    m = torch.from_numpy(np.ascontiguousarray(mask, dtype=bool))[None]
+    frac, count = on_mask_fraction(kp, torch.zeros(kp.shape[:2], dtype=torch.float64), m)
+    return float(frac[0]), int(count[0])
 
 
 def compute_on_every_process(metric: Metric) -> Any:

@@ -8,6 +8,13 @@ are means over images. A method may return fewer than k (an NMS leaves too few l
 SIFT finds too few extrema, ``+SN`` runs out of allowed pixels): ``info.json``'s ``fewer_than_k`` then lists, per
 such budget, how many images fell short and the fewest keypoints returned, and a warning is logged, so an on-mask
 rate over fewer points is never mistaken for one at the full budget.
+
+"On the class" is the definition of ``val/student_on_mask@k`` and of the training summary
+(:func:`semavoid.metrics.on_mask_stats`, i.e. :func:`semavoid.keypoints.on_mask_fraction`); the protocol differs in
+its parameters, which ``info.json``'s ``protocol`` states: the paper's Fig. 2 measures each method as it is published
+(its own keypoint selection, e.g. a 3x3 NMS for a semavoid detector, on 8-bit images), at large budgets, over the
+images that show the class (``min_fraction``), where the training summary takes the top-k of the logits after
+``metrics.nms`` over every held-out image.
 """
 
 from __future__ import annotations
@@ -15,12 +22,13 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError, DataError, MissingResourceError
 from ..io.images import file_source, load_rgb
-from ..masks.base import on_mask
+from ..metrics import on_mask_stats
 from .avoidance_data import coco_records, synthetic_records, voc_records
 from .cache import FeatureCache
 from .registry import BenchmarkResult, register_benchmark
@@ -45,17 +53,6 @@ class AvoidanceConfig:
     max_keypoints: int = 20000
 
 
-def on_mask_stats(keypoints: np.ndarray, mask: np.ndarray) -> tuple[float, int]:
-    """Fraction and number of ``(N,2)`` xy keypoints whose nearest pixel is set in bool ``mask`` ``(H,W)``.
-
-    NaN fraction when there are no keypoints.
-    """
-    if len(keypoints) == 0:
-        return float("nan"), 0
-    hits = on_mask(keypoints, mask)
-    return float(hits.mean()), int(hits.sum())
-
-
 def shortfalls(rows: list[dict], ks: list[int]) -> dict[str, dict[str, int]]:
     """Budgets at which some image got fewer keypoints than asked (``k`` clipped to its pixel count).
 
@@ -73,6 +70,21 @@ def shortfalls(rows: list[dict], ks: list[int]) -> dict[str, dict[str, int]]:
         if short:
             out[str(k)] = {"images": len(short), "of": len(got), "min_keypoints": int(min(short))}
     return out
+
+
+def _protocol(extractor: Any, conf: AvoidanceConfig, ks: list[int]) -> dict[str, Any]:
+    """The parameters of these on-mask rates beside those of ``val/*_on_mask@k`` and ``summary.json`` (same
+    definition: :func:`~semavoid.metrics.on_mask_stats`)."""
+    method = getattr(extractor, "method", extractor)  # under a +SN filter, the filtered method
+    selection = {n: getattr(method, n) for n in ("selection", "nms", "border") if hasattr(method, n)}
+    return {
+        "on_mask": "fraction of the returned top-k whose nearest pixel is on the exact class mask",
+        "keypoints": {"by": "the feature method's own top-k", **selection},
+        "ks": ks,
+        "images": f"8-bit images with >= {conf.min_fraction:g} of {'+'.join(conf.classes)} pixels",
+        "training_summary": "top-k of the logits after metrics.nms (5x5 by default), metrics.ks, every held-out "
+        "image, float images, plus kept@k; see docs/evaluation.md",
+    }
 
 
 def _records(conf: AvoidanceConfig) -> tuple[list[dict], int]:
@@ -152,4 +164,5 @@ def run_avoidance(cache: FeatureCache, conf: AvoidanceConfig, out_dir: Path) -> 
     if short:
         log.warning("avoidance: the method returned fewer than k keypoints at k = %s (see info.json)", ", ".join(short))
     info = {"images_seen": seen, "images_evaluated": len(rows), "skipped": skipped, "fewer_than_k": short}
+    info["protocol"] = _protocol(cache.extractor, conf, ks)
     return BenchmarkResult(metrics, rows, curves, info)

@@ -10,13 +10,17 @@ from typing import Any
 
 import cv2
 import torch
+from torch import Tensor
 
 from ..callbacks.overlays import render_overlays
 from ..detectors.base import Detector
+from ..errors import DataError
 from ..viz import write_line_plot
 from .avoidance import evaluate_avoidance
 
 __all__ = ["write_summary", "format_summary"]
+
+_OVERLAY_ROWS = 4  # images drawn in overlays.png
 
 
 def _clean(v: float) -> float | None:
@@ -34,12 +38,13 @@ def _measure(
     radius: float,
     device: str | torch.device,
     max_batches: int | None,
-) -> tuple[dict[str, float], dict | None, int]:
+) -> tuple[dict[str, float], dict[str, Tensor] | None, int]:
     """Avoidance statistics of teacher and student over at most ``max_batches`` batches.
 
     Returns:
-        ``{key: mean}`` of :func:`evaluate_avoidance`, the first batch (``image`` ``(B,3,H,W)``, ``mask``
-        ``(B,H,W)``; None without batches) and the number of images measured.
+        ``{key: mean}`` of :func:`evaluate_avoidance`; the first :data:`_OVERLAY_ROWS` images of the first batch
+        with the logits computed for them, on the CPU (``image`` ``(n,3,H,W)``, ``mask`` ``(n,H,W)``, ``teacher``
+        and ``student`` ``(n,1,H,W)``; None without batches); the number of images measured.
     """
     seen: dict[str, Any] = {"first": None, "images": 0}
 
@@ -47,13 +52,17 @@ def _measure(
         for i, batch in enumerate(batches):
             if max_batches is not None and i >= max_batches:
                 return
-            seen["first"] = batch if seen["first"] is None else seen["first"]
             seen["images"] += int(batch["image"].shape[0])
             yield batch
 
-    stats = evaluate_avoidance(
-        student, stream(), ks, teacher=teacher, nms=nms, border=border, radius=radius, device=device
-    )
+    def keep_first(batch: dict, t: Tensor | None, s: Tensor) -> None:
+        if seen["first"] is None and t is not None:
+            n = _OVERLAY_ROWS
+            seen["first"] = {"image": batch["image"][:n].cpu(), "mask": batch["mask"][:n].cpu()}
+            seen["first"] |= {"teacher": t[:n].detach().cpu(), "student": s[:n].detach().cpu()}
+
+    options = {"nms": nms, "border": border, "radius": radius, "device": device}
+    stats = evaluate_avoidance(student, stream(), ks, teacher=teacher, on_batch=keep_first, **options)
     return stats, seen["first"], seen["images"]
 
 
@@ -96,13 +105,9 @@ def _write_curve(path: Path, stats: dict[str, float], ks: list[int], avoid: Sequ
     )
 
 
-def _write_overlays(
-    path: Path, batch: dict, teacher: Detector, student: Detector, k: int, nms: int, device: str | torch.device
-) -> None:
-    """Teacher | student top-``k`` keypoints on the images of ``batch`` (``image`` ``(B,3,H,W)``), as a PNG."""
-    with torch.no_grad():
-        images = batch["image"].to(device)
-        fig = render_overlays(images.cpu(), batch["mask"], teacher(images).cpu(), student(images).cpu(), k, nms)
+def _write_overlays(path: Path, first: dict[str, Tensor], k: int, nms: int) -> None:
+    """Teacher | student top-``k`` keypoints on the images kept by :func:`_measure`, as a PNG."""
+    fig = render_overlays(first["image"], first["mask"], first["teacher"], first["student"], k, nms, _OVERLAY_ROWS)
     cv2.imwrite(str(path), fig[..., ::-1])
 
 
@@ -140,7 +145,9 @@ def write_summary(
     summary = _summary_figures(stats, ks, k, avoid, num_images, nms, radius) | (extra or {})
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     _write_curve(out / "avoidance_curve.png", stats, ks, avoid, summary["num_images"])
-    _write_overlays(out / "overlays.png", first, teacher, student, k, nms, device)
+    if first is None:
+        raise DataError("the held-out summary got no batch: the test split is empty")
+    _write_overlays(out / "overlays.png", first, k, nms)
     return summary
 
 
