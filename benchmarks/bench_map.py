@@ -1,10 +1,10 @@
 """semavoid-map beside COLMAP's own SIFT pipeline on the same images, stage by stage, in one run.
 
 COLMAP: ``pycolmap.extract_features`` (SIFT), ``match_exhaustive`` (matching and verification) and
-``incremental_mapping``. semavoid: the feature method's extraction into features.h5, MNN matching into matches.h5,
-the database import plus COLMAP's verification, and the same incremental mapper. Both get the scene's known
-intrinsics, kept fixed, and the same thread count. Prints wall and CPU seconds of each stage, the ratio
-semavoid / COLMAP, and both maps' statistics (and, on the embedded courtyard, their pose errors).
+``incremental_mapping``. semavoid: the feature method's extraction into features.h5, semavoid-map's matcher
+(``mnn_ratio``) into matches.h5, the database import plus COLMAP's verification, and the same incremental mapper.
+Both get the scene's known intrinsics, kept fixed, and the same thread count. Prints wall and CPU seconds of each
+stage, the ratio semavoid / COLMAP, and both maps' statistics (and, on the embedded courtyard, their pose errors).
 
     python benchmarks/bench_map.py [--features demo_teacher] [--images DIR] [--max-keypoints 512] [--threads 2]
 """
@@ -70,7 +70,7 @@ def semavoid_map(inputs, work: Path, features: str, max_keypoints: int, threads:
         cfg = compose("map", [f"features={features}", "images=.", "output=."])
     spec = OmegaConf.to_container(cfg.features, resolve=True) | {"max_keypoints": max_keypoints}
     method = build_features(spec)
-    matcher = build_matcher({"name": "mnn"}, method, spec)
+    matcher = build_matcher(OmegaConf.to_container(cfg.matcher, resolve=True), method, spec)  # as semavoid-map
     times: dict = {}
     out = work / "semavoid"
     out.mkdir()

@@ -209,3 +209,17 @@ def test_semavoid_map_command_maps_the_courtyard_with_sift(scene_dir, tmp_path):
 def test_global_mapper_maps_the_courtyard(scene, scene_dir, tmp_path):
     s = _map(scene, scene_dir, tmp_path / "global", queries=False, mapper="global")
     assert s["registered"] == 8 and s["rotation_error_median"] < 1e-2
+
+
+def test_supersampling_keeps_the_labels_and_converges():
+    """A view rendered with 3x3 samples per pixel has the labels of its pixel centres, and it is nearer to a 9x9
+    rendering (the area integral) than one bilinear sample per pixel is: the far walls no longer alias."""
+    from semavoid.maps.scene import MultiViewConfig, render_multiview_scene
+
+    small = {"views": 2, "queries": 0, "height": 72, "width": 96, "noise": 0.0}
+    views = {ss: render_multiview_scene(0, MultiViewConfig(**small, supersample=ss)) for ss in (1, 3, 9)}
+    assert np.mean(views[3].labels[0] == views[1].labels[0]) > 0.999
+    err = {ss: np.abs(views[ss].images[0].astype(float) - views[9].images[0]).mean() for ss in (1, 3)}
+    assert err[3] < 0.5 * err[1]
+    with pytest.raises(ValueError, match="odd"):
+        render_multiview_scene(0, MultiViewConfig(views=2, queries=0, supersample=2))

@@ -130,3 +130,14 @@ def test_invert_map_trains_on_another_scene_and_reports_in_and_out(tiny_maps):
         invert_map(tiny_maps[0], [tiny_maps[0]], size=(48, 64), steps=1)
     with pytest.raises(ConfigError, match="multiple of 8"):
         invert_map(tiny_maps[0], [tiny_maps[1]], size=(44, 64), steps=1)
+
+
+def test_colour_appends_the_points_rgb(hand_map):
+    from semavoid.maps.inversion import with_colour
+
+    rec, feats = hand_map
+    rec.points3D[1].color = np.array([255, 0, 51], np.uint8)
+    out = with_colour(rec, point_descriptors(rec, feats))
+    assert out[1].shape == (7,) and out[1].dtype == np.float32
+    np.testing.assert_allclose(out[1][4:], [1.0, 0.0, 0.2], atol=1e-6)
+    np.testing.assert_allclose(out[1][:4], point_descriptors(rec, feats)[1])

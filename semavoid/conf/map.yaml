@@ -5,7 +5,7 @@
 #         sift, ...); sn=true applies the semantic filter below (the "+SN" baseline).
 defaults:
   - features: null  # required: features=NAME (checked by semavoid-map; null lets --help compose)
-  - matcher: mnn
+  - matcher: mnn_ratio
   - semantic_filter: gt
   - _self_
 

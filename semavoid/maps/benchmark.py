@@ -42,6 +42,7 @@ class SfmConfig:
     queries: int = 4
     height: int = 144
     width: int = 192
+    supersample: int = 3
     trajectory: str = ""
     intrinsics: list[float] | None = None
     tum_step: int = 10
@@ -68,7 +69,9 @@ class SfmConfig:
 def _inputs(conf: SfmConfig, out_dir: Path) -> MapInputs:
     thresholds = [(float(p), float(r)) for p, r in conf.thresholds]
     if conf.source == "synthetic":
-        scene = MultiViewConfig(views=conf.views, queries=conf.queries, height=conf.height, width=conf.width)
+        scene = MultiViewConfig(
+            views=conf.views, queries=conf.queries, height=conf.height, width=conf.width, supersample=conf.supersample
+        )
         return synthetic_inputs(out_dir / "scene", conf.seed, scene, thresholds, conf.avoid)
     if conf.source == "folder":
         return folder_inputs(Path(conf.root), conf.classes, conf.avoid, thresholds)

@@ -10,7 +10,8 @@ Descriptor per point: InvSfM's maps keep one descriptor per 3D point, so ``mean`
 L2-normalised mean of the track's descriptors; ``observation`` gives each view its own keypoint's descriptor where
 it observes the point (a map that keeps every observation), the mean elsewhere. Visibility: ``observed`` projects
 the points the view observes, an exact visibility (InvSfM's VisibNet only estimates it); ``in_view`` every point
-in front of the camera and inside the image, occluded ones too.
+in front of the camera and inside the image, occluded ones too. Colour: COLMAP's maps also store each point's RGB
+(``points3D.bin``), which InvSfM's strongest attacker reads beside the descriptor; ``colour=True`` appends it.
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ from ..privacy.sparse import sparse_feature_image
 from .colmap import COLMAP_PIXEL_OFFSET, require_pycolmap
 from .folder import read_map_folder
 
-__all__ = ["MapViews", "read_map", "point_descriptors", "map_view_features", "map_sparse_input", "invert_map"]
+__all__ = [
+    "MapViews", "read_map", "point_descriptors", "with_colour", "map_view_features", "map_sparse_input", "invert_map",
+]  # fmt: skip
 
 MODES = ("mean", "observation")
 VISIBILITY = ("observed", "in_view")
@@ -189,16 +192,34 @@ def map_sparse_input(
     return sparse_feature_image(f.keypoints, f.descriptors, *size)
 
 
+def with_colour(rec: Any, descriptors_of_point: Mapping[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """Each point's descriptor ``(D,)`` followed by the RGB colour COLMAP stored for it, in [0, 1]: ``(D + 3,)``."""
+    return {
+        pid: np.concatenate([d, np.asarray(rec.points3D[pid].color, np.float32) / 255]).astype(np.float32)
+        for pid, d in descriptors_of_point.items()
+    }
+
+
 def _view_samples(
-    views: MapViews, mode: str, size: tuple[int, int] | None, visibility: str, max_points: int | None
+    views: MapViews,
+    mode: str,
+    size: tuple[int, int] | None,
+    visibility: str,
+    max_points: int | None,
+    colour: bool = False,
 ) -> list[AttackSample]:
     """One sample per view of the map: its projected points, its image and mask (resized to ``size``)."""
     shared = point_descriptors(views.rec, views.features) if mode == "mean" else None
+    shared = with_colour(views.rec, shared) if colour and shared is not None else shared
     out = []
     for name in sorted(views.images):
         image = views.images[name]
         hw = tuple(size) if size is not None else image.shape[:2]
-        descs = shared if shared is not None else point_descriptors(views.rec, views.features, mode, name)
+        if shared is None:
+            descs = point_descriptors(views.rec, views.features, mode, name)
+            descs = with_colour(views.rec, descs) if colour else descs
+        else:
+            descs = shared
         feats = map_view_features(views.rec, name, descs, hw, visibility, max_points)
         mask = np.asarray(views.masks.get(name, np.zeros(image.shape[:2], bool)), bool)
         if hw != image.shape[:2]:
@@ -245,6 +266,7 @@ def invert_map(
     visibility: str = "observed",
     size: tuple[int, int] | None = None,
     max_points: int | None = None,
+    colour: bool = False,
     steps: int = 200,
     batch_size: int = 4,
     lr: float = 2e-3,
@@ -260,6 +282,7 @@ def invert_map(
         attack_maps: the attacker's training maps; none may hold an audited image.
         mode, visibility, max_points: the points and descriptors of each view (:func:`point_descriptors`,
             :func:`map_view_features`).
+        colour: also give the attacker each point's RGB colour (:func:`with_colour`), as COLMAP stores it.
         size: ``(H, W)`` every view is inverted at (None: the views' own size); sides multiple of ``2**depth``.
         steps, batch_size, lr, base_channels, depth, seed: the attacker's training (AdamW, L1 at every scale).
 
@@ -271,8 +294,8 @@ def invert_map(
     """
     if not attack_maps:
         raise ConfigError("invert_map needs at least one map of another scene to train the attacker on")
-    train_s = [s for m in attack_maps for s in _view_samples(m, mode, size, visibility, max_points)]
-    audit_s = _view_samples(audited, mode, size, visibility, max_points)
+    train_s = [s for m in attack_maps for s in _view_samples(m, mode, size, visibility, max_points, colour)]
+    audit_s = _view_samples(audited, mode, size, visibility, max_points, colour)
     _check_samples(train_s, audit_s, depth)
     scale = SparseFeatureDataset.scale_for(train_s)  # the attacker's scale, applied unchanged to the audited map
     conf = AttackConfig(steps=steps, batch_size=batch_size, lr=lr, base_channels=base_channels, depth=depth,

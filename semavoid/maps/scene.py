@@ -36,8 +36,13 @@ class MultiViewConfig:
         fov: horizontal field of view in degrees.
         people, cars: objects standing in the courtyard.
         arc: the arc's angular span in degrees.
+        distance: the arc's radius in metres (about the courtyard's centre; each view's is jittered by 0.5 m).
         texels_per_metre: resolution of the wall and ground textures.
         noise: standard deviation of the per-view pixel noise (in [0, 1] units, as the demo scenes').
+        supersample: samples per pixel side: each view is rendered ``supersample`` times larger and averaged down,
+            as a camera pixel integrates the light over its area. Far walls are seen at 2-3 texels per pixel, and a
+            single bilinear sample per pixel aliases them: their texture, hence their keypoints, then change from
+            view to view. 1 = one sample per pixel.
     """
 
     views: int = 24
@@ -48,8 +53,10 @@ class MultiViewConfig:
     people: int = 4
     cars: int = 2
     arc: float = 50.0
+    distance: float = 9.0
     texels_per_metre: float = 32.0
     noise: float = 0.01
+    supersample: int = 3
 
 
 @dataclass
@@ -64,6 +71,9 @@ class MultiViewScene:
         rotations: ``(3,3)`` ``cam_from_world`` rotation per view.
         translations: ``(3,)`` ``cam_from_world`` translation per view.
         is_query: whether each view is a held-out query.
+        surfaces: ``(H,W)`` int16 per view, the index of the plane seen at each pixel centre (-1: the sky).
+        homographies: ``(P,3,3)`` per view, pixel-from-texel homography of each plane: a pixel of view ``a`` on plane
+            ``p`` lies at ``homographies[b][p] @ inv(homographies[a][p])`` of view ``b`` (:mod:`semavoid.maps.truth`).
     """
 
     names: list[str]
@@ -73,6 +83,8 @@ class MultiViewScene:
     rotations: list[np.ndarray]
     translations: list[np.ndarray]
     is_query: list[bool] = field(default_factory=list)
+    surfaces: list[np.ndarray] = field(default_factory=list)
+    homographies: list[np.ndarray] = field(default_factory=list)
 
     def centre(self, i: int) -> np.ndarray:
         """Camera centre of view ``i`` in world coordinates, ``-R^T t``."""
@@ -161,11 +173,21 @@ def _look_at(centre: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.nda
     return R, -R @ centre
 
 
-def _render(planes: list[_Plane], K: np.ndarray, R: np.ndarray, t: np.ndarray, hw: tuple[int, int]):
-    """One view: planes drawn far to near (the layout has no interpenetrating surfaces)."""
+def _render(planes: list[_Plane], K: np.ndarray, R: np.ndarray, t: np.ndarray, hw: tuple[int, int], ss: int = 1):
+    """One view: planes drawn far to near (the layout has no interpenetrating surfaces), ``ss x ss`` samples per
+    pixel averaged (the label of a pixel is its centre sample's, hence ``ss`` odd); returns the image, the labels
+    and the index of the plane seen at each pixel (-1: the sky)."""
+    if ss > 1:
+        # pixel centres at integers: pixel x of the view covers samples ss*x .. ss*x + ss-1, centred on ss*x + (ss-1)/2
+        up = np.array([[ss, 0, (ss - 1) / 2], [0, ss, (ss - 1) / 2], [0, 0, 1]])
+        image, labels, surface = _render(planes, up @ K, R, t, (hw[0] * ss, hw[1] * ss))
+        c = (ss - 1) // 2
+        image = cv2.resize(image, (hw[1], hw[0]), interpolation=cv2.INTER_AREA)
+        return image, labels[c::ss, c::ss], surface[c::ss, c::ss]
     h, w = hw
     image = np.full((h, w, 3), 0.6, np.float32)  # a flat sky: no texture, no keypoints
     labels = np.zeros((h, w), np.uint8)
+    surface = np.full((h, w), -1, np.int16)
     centre = -R.T @ t
     depth = [np.linalg.norm(p.corners().mean(0) - centre) for p in planes]
     for i in np.argsort(depth)[::-1]:
@@ -178,7 +200,8 @@ def _render(planes: list[_Plane], K: np.ndarray, R: np.ndarray, t: np.ndarray, h
         lab = cv2.warpPerspective(p.labels, H, (w, h), flags=cv2.INTER_NEAREST)
         image[cover] = tex[cover]
         labels[cover] = lab[cover]
-    return image, labels
+        surface[cover] = i
+    return image, labels, surface
 
 
 def render_multiview_scene(seed: int = 0, cfg: MultiViewConfig = MultiViewConfig()) -> MultiViewScene:
@@ -194,6 +217,10 @@ def render_multiview_scene(seed: int = 0, cfg: MultiViewConfig = MultiViewConfig
     """
     if cfg.views < 2 or cfg.queries < 0:
         raise ValueError(f"need at least 2 views and no negative query count, got {cfg.views}, {cfg.queries}")
+    if cfg.supersample < 1 or cfg.supersample % 2 == 0:
+        raise ValueError(
+            f"supersample must be odd and >= 1 (a pixel's label is its centre sample), got {cfg.supersample}"
+        )
     planes = _layout(seed, cfg)
     f = cfg.width / 2 / np.tan(np.radians(cfg.fov) / 2)
     K = np.array([[f, 0, (cfg.width - 1) / 2], [0, f, (cfg.height - 1) / 2], [0, 0, 1]])
@@ -205,11 +232,11 @@ def render_multiview_scene(seed: int = 0, cfg: MultiViewConfig = MultiViewConfig
     scene = MultiViewScene([], [], [], K, [], [])
     for j, angle in enumerate(np.concatenate([mapped, queries])):
         query = j >= cfg.views
-        radius, height = 9.0 + rng.uniform(-0.5, 0.5), 2.0 + rng.uniform(-0.4, 0.4)
+        radius, height = cfg.distance + rng.uniform(-0.5, 0.5), 2.0 + rng.uniform(-0.4, 0.4)
         centre = np.array([radius * np.sin(angle), 4.0 - radius * np.cos(angle), height])
         target = np.array([rng.uniform(-0.5, 0.5), 4.5 + rng.uniform(-0.5, 0.5), 0.8])
         R, t = _look_at(centre, target)
-        img, labels = _render(planes, K, R, t, (cfg.height, cfg.width))
+        img, labels, surface = _render(planes, K, R, t, (cfg.height, cfg.width), cfg.supersample)
         img = img + np.random.default_rng((seed, 7, j)).normal(0, cfg.noise, img.shape).astype(np.float32)
         scene.names.append(f"query_{j - cfg.views:03d}.png" if query else f"view_{j:03d}.png")
         scene.images.append((np.clip(img, 0, 1) * 255).round().astype(np.uint8))
@@ -217,4 +244,6 @@ def render_multiview_scene(seed: int = 0, cfg: MultiViewConfig = MultiViewConfig
         scene.rotations.append(R)
         scene.translations.append(t)
         scene.is_query.append(bool(query))
+        scene.surfaces.append(surface)
+        scene.homographies.append(np.stack([p.homography(K, R, t) for p in planes]))
     return scene

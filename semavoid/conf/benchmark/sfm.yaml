@@ -5,6 +5,11 @@
 #                      queries.txt)
 #         tum       -> root = a TUM RGB-D / Wild-SLAM sequence (rgb/ + groundtruth.txt, or `trajectory`), every
 #                      tum_step-th frame mapped, `queries` frames between them held out; intrinsics [fx, fy, cx, cy]
+defaults:
+  # maps match with the ratio test (conf/matcher/mnn_ratio.yaml; matcher=mnn for the plain cross-check): the
+  # benchmark is composed into the `benchmark` package, so the matcher group is named by its global package
+  - override /matcher@_global_.matcher: mnn_ratio
+  - _self_
 name: sfm
 source: synthetic
 root: ""
@@ -13,6 +18,8 @@ views: 24
 queries: 4
 height: 144
 width: 192
+# samples per pixel side of the synthetic renderer (odd; 1 = one bilinear sample, which aliases the far walls)
+supersample: 3
 trajectory: ""
 intrinsics: null
 tum_step: 10
