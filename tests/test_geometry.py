@@ -3,6 +3,7 @@ pose and homography from noisy matches with outliers; a wrong or uninstalled est
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 
@@ -20,6 +21,7 @@ from semavoid.eval.pose import rotation_error_deg, translation_error_deg
 from semavoid.pipelines.evaluate import evaluate
 
 from .conftest import compose_eval
+from .eval_fixtures import write_hpatches
 from .test_relpose import StubExtractor, pairs_line, relative, scene, write_image
 
 ESTIMATORS = [e.value for e in Estimator]
@@ -121,3 +123,14 @@ def test_the_relpose_benchmark_runs_with_each_estimator_and_records_it(estimator
     )
     res = run_relpose(FeatureCache(None, StubExtractor(X, cams)), conf, tmp_path / "out")
     assert res.metrics["acc@1"] == 1.0 and res.metrics["failed"] == 0 and res.info["ransac"]["estimator"] == estimator
+
+
+def test_hpatches_mha_with_each_estimator_on_the_same_features(tmp_path):
+    write_hpatches(tmp_path / "hp")
+    over = ["+benchmark=hpatches", "features=sift", "benchmark.max_keypoints=500", f"benchmark.root={tmp_path / 'hp'}"]
+    runs = {}
+    for estimator in ESTIMATORS:  # one features.h5: only the estimate differs
+        runs[estimator] = evaluate(compose_eval([*over, f"benchmark.estimator={estimator}"], str(tmp_path)))["SIFT"]
+        assert json.loads((tmp_path / "info.json").read_text())["estimator"] == estimator
+    for res in runs.values():
+        assert res["mha@5"] >= 0.9 and res["mma@3"] == runs["opencv"]["mma@3"]  # MMA needs no estimate
