@@ -42,6 +42,9 @@ def render_overlays(
 class KeypointOverlays(L.Callback):
     """Every ``every_n_validations`` validations, draws the first validation batch's keypoints.
 
+    It draws the teacher and student logits that the module's ``validation_step`` returned for that batch (no
+    network runs again), copied to the CPU only on the validations it draws.
+
     Writes ``<log_dir>/overlays/step_<global step>.png`` and, with a TensorBoard logger, adds the image there.
 
     Args:
@@ -71,19 +74,25 @@ class KeypointOverlays(L.Callback):
         batch_idx: int,
         dataloader_idx: int = 0,
     ) -> None:
-        if batch_idx == 0:
-            self._first = {
-                "image": batch["image"].detach().cpu(),
-                **{k: outputs[k].detach().cpu() for k in ("mask", "teacher_logits", "student_logits")},
-            }
+        if batch_idx != 0:
+            return
+        self._first = None
+        # the validations counted so far: the one running now is drawn when they are a multiple of ``every``
+        if trainer.sanity_checking or not trainer.is_global_zero or self.num_validations % self.every:
+            return  # not drawn at the end of this validation: no copy to the host
+        n = self.max_images
+        self._first = {
+            "image": batch["image"][:n].detach().cpu(),
+            **{k: outputs[k][:n].detach().cpu() for k in ("mask", "teacher_logits", "student_logits")},
+        }
 
     def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        if trainer.sanity_checking or self._first is None or not trainer.is_global_zero:
+        if trainer.sanity_checking or not trainer.is_global_zero:
             return
         self.num_validations += 1
-        if (self.num_validations - 1) % self.every:
+        f, self._first = self._first, None
+        if f is None:  # not a validation to draw (or one without a batch)
             return
-        f = self._first
         fig = render_overlays(
             f["image"], f["mask"], f["teacher_logits"], f["student_logits"], self.k, self.nms, self.max_images
         )
