@@ -112,6 +112,11 @@ def test_matches_are_kornias_lightgluematcher_on_the_same_weights(disk_lg, hub):
     assert ours.match(_features(1, 2), f1, (64, 64), (64, 64)).shape == (0, 2)
     with pytest.raises(ConfigError, match="take 128-D descriptors, the features have 64-D"):
         ours.match(_features(5, 3, dim=64), f1, (64, 64), (64, 64))
+    partial = torch.load(disk_lg, weights_only=True)  # a file lacking learned weights where kornia looks
+    partial = {k: v for k, v in partial.items() if not k.startswith("log_assignment.8.")}
+    torch.save(partial, hub_cache_dir() / "disk_lightglue_v0-1_arxiv-pth")  # kornia remaps the official keys itself
+    with pytest.raises(DataError, match="kornia's cached LightGlue 'disk' file lacks learned weights; delete it"):
+        LightGlueMatcher("disk")
 
 
 def test_mnn_is_unchanged_and_the_default(disk_lg):

@@ -138,8 +138,13 @@ def _pretrained(features: str, options: Mapping[str, float]) -> LightGlue:
     """kornia's ``LightGlue(features)``: its pretrained file through the torch hub cache (downloaded on first use)."""
     try:
         net = LightGlue(features, **options)
-    except (RuntimeError, OSError) as exc:  # kornia's downloader: every source failed (offline, proxy, 404)
-        reason = " ".join(str(exc).split())
+    except (RuntimeError, OSError) as exc:
+        reason = " ".join(str(exc).split())  # kornia's downloader names the URL and the cache path
+        if "state_dict" in reason:  # downloaded, but not kornia's architecture of these weights
+            raise DataError(
+                f"kornia's cached LightGlue {features!r} file does not fit its network ({reason[:300]}); delete it "
+                f"from {hub_cache_dir()} to download it again"
+            ) from None
         raise MissingResourceError(
             f"LightGlue {features!r} weights are not cached and could not be downloaded ({reason}); fetch that URL "
             "to that cache path on a machine with internet, or give a local copy as matcher.weights=<file>"
