@@ -104,8 +104,10 @@ def _poselib_ransac(threshold_key: str, threshold: float, confidence: float, max
 def _pose_poselib(kp0, kp1, K0, K1, threshold: float, confidence: float, max_iters: int) -> Pose | None:
     poselib = require("poselib", "estimator=poselib")
     ransac = _poselib_ransac("max_epipolar_error", threshold, confidence, max_iters)
-    cams = [{"model": "PINHOLE", "width": 0, "height": 0, "params": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]]}
-            for K in (K0, K1)]  # fmt: skip
+    # the image size plays no part in a pinhole camera's normalisation
+    cams = [
+        {"model": "PINHOLE", "width": 0, "height": 0, "params": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]]} for K in (K0, K1)
+    ]
     pose, info = poselib.estimate_relative_pose(kp0, kp1, *cams, ransac, {})
     inliers = np.asarray(info.get("inliers", []), bool)
     t = np.asarray(pose.t, np.float64)
@@ -126,18 +128,16 @@ def _colmap_options(threshold: float, confidence: float, max_iters: int) -> Any:
 def _pose_pycolmap(kp0, kp1, K0, K1, threshold: float, confidence: float, max_iters: int) -> Pose | None:
     pycolmap = require("pycolmap", "estimator=pycolmap")
     opts = _colmap_options(threshold, confidence, max_iters)
-    cams = [
-        pycolmap.Camera(
-            model="PINHOLE", width=0, height=0,
-            params=[K[0, 0], K[1, 1], K[0, 2] + COLMAP_CENTRE, K[1, 2] + COLMAP_CENTRE],
-        )
-        for K in (K0, K1)
-    ]  # fmt: skip
+    # COLMAP's convention for both K and the keypoints (the shift cancels in E, but each half alone would not)
+    params = [[K[0, 0], K[1, 1], K[0, 2] + COLMAP_CENTRE, K[1, 2] + COLMAP_CENTRE] for K in (K0, K1)]
+    cams = [pycolmap.Camera(model="PINHOLE", width=0, height=0, params=p) for p in params]
     res = pycolmap.estimate_essential_matrix(kp0 + COLMAP_CENTRE, kp1 + COLMAP_CENTRE, *cams, opts)
     if res is None:
         return None
     pose = res["cam2_from_cam1"]
     t = np.asarray(pose.translation, np.float64)
+    if np.linalg.norm(t) < 1e-12:
+        return None
     return np.asarray(pose.rotation.matrix(), np.float64), t / np.linalg.norm(t), np.asarray(res["inlier_mask"], bool)
 
 
