@@ -12,9 +12,9 @@ rate over fewer points is never mistaken for one at the full budget.
 "On the class" is the definition of ``val/student_on_mask@k`` and of the training summary
 (:func:`semavoid.metrics.on_mask_stats`, i.e. :func:`semavoid.keypoints.on_mask_fraction`); the protocol differs in
 its parameters, which ``info.json``'s ``protocol`` states: the paper's Fig. 2 measures each method as it is published
-(its own keypoint selection, e.g. a 3x3 NMS for a semavoid detector, on 8-bit images), at large budgets, over the
-images that show the class (``min_fraction``), where the training summary takes the top-k of the logits after
-``metrics.nms`` over every held-out image.
+(its own keypoint selection, e.g. a 3x3 NMS for a semavoid detector, on 8-bit images) at large budgets over the
+images that show the class (``min_fraction``); the training summary checks the student's logits against the
+teacher's (top-k after ``metrics.nms``) over every held-out image.
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def _protocol(extractor: Any, conf: AvoidanceConfig, ks: list[int]) -> dict[str,
         "ks": ks,
         "images": f"8-bit images with >= {conf.min_fraction:g} of {'+'.join(conf.classes)} pixels",
         "training_summary": "top-k of the logits after metrics.nms (5x5 by default), metrics.ks, every held-out "
-        "image, float images, plus kept@k; see docs/evaluation.md",
+        "image as the data module gives it, plus kept@k; see docs/evaluation.md",
     }
 
 
