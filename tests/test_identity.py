@@ -67,6 +67,7 @@ ALTERNATIVES: dict[tuple[str, str], list[Any]] = {
     ("mask:segnet", "labels"): [("background", "car", "person")],
     ("mask:segnet", "weights"): ["<segnet b>"],
     ("matcher:mnn", "metric"): ["hamming"],
+    ("matcher:mnn", "ratio"): [0.9],
     ("matcher:lightglue", "weights"): ["<lightglue b>"],
     ("matcher:lightglue", "filter_threshold"): [0.2],
 }

@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 import re
 import subprocess
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
-import tomllib
 
 from semavoid.cli.common import options
 from semavoid.cli.paper_table import PaperTableConfig, print_table
