@@ -2,15 +2,18 @@
 methods, matchers, benchmarks), open to other packages through the entry-point group ``semavoid.<kind>s``.
 
 Built-in members register where they are defined (``@DETECTORS.register("disk")``, or the kind's own alias such as
-``register_detector``); a third-party package names, in its ``pyproject.toml``, the module that registers its
-members (or the member itself), and that group is imported the first time a name is not found. A plug-in that
-fails to import is logged, never fatal: the other members still work.
+``register_detector``); a kind whose members are costly to import (benchmarks, matchers) names their modules as
+``builtins``, imported the first time the registry is read, so that importing the kind does not load them (training
+loads no benchmark). A third-party package names, in its ``pyproject.toml``, the module that registers its members
+(or the member itself), and that group is imported the first time a name is not found. A plug-in that fails to
+import is logged, never fatal: the other members still work.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator, Mapping
+from importlib import import_module
 from importlib.metadata import entry_points
 from types import ModuleType
 from typing import Any, Generic, TypeVar
@@ -39,6 +42,7 @@ class Registry(Mapping[str, T], Generic[T]):
         group: the entry-point group (default ``semavoid.<kind>s``, spaces as underscores).
         origin: what a member is defined by, to tell a re-registration of the same definition (a reloaded module:
             replaced) from another one under a taken name (an error); default the member itself.
+        builtins: modules that register built-in members, imported on the first read (lookup, listing, ``[]``).
     """
 
     def __init__(
@@ -48,20 +52,31 @@ class Registry(Mapping[str, T], Generic[T]):
         *,
         group: str | None = None,
         origin: Callable[[T], Any] | None = None,
+        builtins: tuple[str, ...] = (),
     ):
         self.kind, self.base = kind, base
         self.group = group or f"semavoid.{kind.replace(' ', '_')}s"
         self._origin = origin or (lambda member: member)
         self._members: dict[str, T] = {}
         self._plugins: list[str] | None = None
+        self._builtins = builtins
+
+    def _load_builtins(self) -> None:
+        # each taken off before it is imported: one that reads the registry while it loads is not imported again
+        while self._builtins:
+            module, self._builtins = self._builtins[0], self._builtins[1:]
+            import_module(module)
 
     def __getitem__(self, name: str) -> T:
+        self._load_builtins()
         return self._members[name]
 
     def __iter__(self) -> Iterator[str]:
+        self._load_builtins()
         return iter(self._members)
 
     def __len__(self) -> int:
+        self._load_builtins()
         return len(self._members)
 
     def __repr__(self) -> str:
@@ -123,6 +138,7 @@ class Registry(Mapping[str, T], Generic[T]):
         Raises:
             ConfigError: an unknown name, with the registered ones listed.
         """
+        self._load_builtins()
         if name not in self._members:
             self.load_plugins()
         if name not in self._members:

@@ -128,8 +128,10 @@ class MatcherEntry(NamedTuple):
     build: MatcherBuilder
 
 
-# entry-point group ``semavoid.matchers``
-MATCHERS: Registry[MatcherEntry] = Registry("matcher", origin=lambda entry: entry.build)
+# entry-point group ``semavoid.matchers``; LightGlue is imported on the registry's first read, not with this module
+MATCHERS: Registry[MatcherEntry] = Registry(
+    "matcher", origin=lambda entry: entry.build, builtins=("semavoid.eval.lightglue",)
+)
 
 
 def register_matcher(name: str, schema: type) -> Callable[[MatcherBuilder], MatcherBuilder]:

@@ -5,6 +5,9 @@ A download-free HPatches-layout set is written from scikit-image photos under ra
 ``hpatches`` benchmark (:func:`~semavoid.eval.bench_hpatches.run_hpatches`: mutual-nearest-neighbour matches of the
 detector's own descriptors, MMA and MHA), alone and against the teacher's features on each sequence's first image
 (:class:`AgainstReference`): a student can match well with itself and no longer with what its teacher built.
+
+The benchmark and the photo set's writer are imported when the check runs (``summary.matching`` set), not with
+this module: a training run without the check loads no benchmark.
 """
 
 from __future__ import annotations
@@ -23,9 +26,7 @@ from ..errors import ConfigError, MissingResourceError
 from ..features import FeatureMethod, Features, PlainExtractor
 from ..features.dense import DetectorFeatures
 from ..identity import Identified
-from .bench_hpatches import HPatchesConfig, run_hpatches
 from .cache import FeatureCache
-from .make_hpatches import write_homography_sequences
 
 log = logging.getLogger("semavoid")
 
@@ -72,6 +73,8 @@ def skimage_photo(name: str) -> np.ndarray:
 
 def write_photo_sequences(root: str | Path, conf: MatchingCheckConfig) -> list[str]:
     """Write one viewpoint sequence ``v_<photo>`` per photo of ``conf`` under ``root``; return their names."""
+    from .make_hpatches import write_homography_sequences
+
     photos = {f"v_{name}": skimage_photo(name) for name in conf.photos}
     if not photos:
         raise ConfigError("summary.matching.photos is empty: name at least one skimage.data photo")
@@ -92,10 +95,21 @@ class AgainstReference(Identified):
         return (self.reference if Path(str(record["name"])).stem == "1" else self.query).extract(image)
 
 
-def _hpatches(extractor: Any, bench: HPatchesConfig, prefix: str, thresholds: list[float]) -> dict[str, float]:
+def _hpatches(
+    extractor: Any, root: str | Path, sequences: list[str], conf: MatchingCheckConfig, prefix: str
+) -> dict[str, float]:
+    """``{<prefix>_mma@t, <prefix>_mha@t}`` of ``extractor`` on ``sequences`` of ``root`` (the ``hpatches``
+    benchmark)."""
+    from .bench_hpatches import HPatchesConfig, run_hpatches
+
+    bench = HPatchesConfig(
+        root=str(root), sequences=list(sequences), thresholds=list(conf.thresholds), max_keypoints=conf.max_keypoints
+    )
     with FeatureCache(None, extractor) as cache:  # nothing to reuse: the weights just changed
         metrics = run_hpatches(cache, bench, Path(bench.root)).metrics
-    return {f"{prefix}_{m}@{t:g}": round(float(metrics[f"{m}@{t:g}"]), 6) for t in thresholds for m in ("mma", "mha")}
+    return {
+        f"{prefix}_{m}@{t:g}": round(float(metrics[f"{m}@{t:g}"]), 6) for t in conf.thresholds for m in ("mma", "mha")
+    }
 
 
 def matching_figures(
@@ -118,18 +132,16 @@ def matching_figures(
         device: where the detectors run.
         reference: the role whose features the others are also matched against (e.g. ``teacher``).
     """
-    bench = HPatchesConfig(
-        root=str(root), sequences=list(sequences), thresholds=list(conf.thresholds), max_keypoints=conf.max_keypoints
-    )
     methods = {
         role: DetectorFeatures(det, {"name": "own"}, max_keypoints=conf.max_keypoints, nms=conf.nms, device=str(device))
         for role, det in detectors.items()
     }
     out: dict[str, float] = {}
     for role, method in methods.items():
-        out |= _hpatches(PlainExtractor(method), bench, role, conf.thresholds)
+        out |= _hpatches(PlainExtractor(method), root, sequences, conf, role)
         if reference is not None and role != reference:
-            out |= _hpatches(AgainstReference(methods[reference], method), bench, f"{role}_cross", conf.thresholds)
+            against = AgainstReference(methods[reference], method)
+            out |= _hpatches(against, root, sequences, conf, f"{role}_cross")
     return out
 
 

@@ -50,7 +50,11 @@ class Benchmark:
 
 
 ENTRY_POINT_GROUP = "semavoid.benchmarks"
-BENCHMARKS: Registry[Benchmark] = Registry("benchmark", group=ENTRY_POINT_GROUP, origin=lambda bench: bench.run)
+# imported on the registry's first read, not with semavoid.eval: training imports the package, never a benchmark
+BUILTIN_BENCHMARKS = ("semavoid.eval.bench_avoidance", "semavoid.eval.bench_hpatches", "semavoid.eval.bench_relpose")
+BENCHMARKS: Registry[Benchmark] = Registry(
+    "benchmark", group=ENTRY_POINT_GROUP, origin=lambda bench: bench.run, builtins=BUILTIN_BENCHMARKS
+)
 
 
 def register_benchmark(

@@ -1,0 +1,64 @@
+"""Training imports only what it runs: the benchmarks of ``semavoid-eval``, LightGlue, the robust-estimator
+packages, the privacy and SfM plug-ins and the paper tables load when a run asks for them, not with ``semavoid``'s
+training entry point (``summary.matching`` imports the HPatches benchmark when it runs)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+# modules a training run does not use unless its config names them (not kornia.feature.lightglue: ``import kornia``
+# loads it, and the detectors need kornia)
+NOT_FOR_TRAINING = (
+    "semavoid.eval.bench_avoidance",
+    "semavoid.eval.bench_hpatches",
+    "semavoid.eval.bench_relpose",
+    "semavoid.eval.make_hpatches",
+    "semavoid.eval.hpatches_sequences",
+    "semavoid.eval.relpose_data",
+    "semavoid.eval.trajectory",
+    "semavoid.eval.lightglue",
+    "semavoid.eval.geometry",
+    "semavoid.eval.paper_tables",
+    "semavoid.eval.paper_report",
+    "semavoid.eval.footage",
+    "pycolmap",
+    "poselib",
+)
+# whole packages: no module of theirs may load
+NOT_FOR_TRAINING_PACKAGES = ("semavoid.privacy", "semavoid.maps")
+
+
+def _loaded_after_import(module: str) -> list[str]:
+    """The modules of :data:`NOT_FOR_TRAINING` (and of the packages) in ``sys.modules`` after a fresh interpreter
+    imports ``module``."""
+    code = (
+        f"import json, sys, {module}; "
+        f"names = {list(NOT_FOR_TRAINING)!r}; packages = {NOT_FOR_TRAINING_PACKAGES!r}; "
+        "print(json.dumps(sorted(m for m in sys.modules if m in names or m.startswith(packages))))"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("module", ["semavoid.pipelines.train", "semavoid.cli.train"])
+def test_training_entry_point_loads_no_benchmark(module):
+    assert _loaded_after_import(module) == []
+
+
+def test_benchmarks_register_on_first_lookup():
+    """The built-in benchmarks and matchers are still there for whoever asks (``semavoid-eval``), by name or by
+    listing the registry."""
+    code = (
+        "import sys; from semavoid.eval.registry import BENCHMARKS, get_benchmark; "
+        "from semavoid.eval.matchers import MATCHERS; "
+        "assert 'semavoid.eval.bench_hpatches' not in sys.modules; "
+        "print(get_benchmark('relpose').name, {'avoidance', 'hpatches'} <= set(BENCHMARKS), sorted(MATCHERS))"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split("\n")[0] == "relpose True ['lightglue', 'mnn']"
