@@ -22,8 +22,8 @@ import pycolmap
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-from semavoid.eval.cache import FeatureCache
-from semavoid.eval.matchers import build_matcher
+from semavoid.eval.core.cache import FeatureCache
+from semavoid.eval.matching.matchers import build_matcher
 from semavoid.features import PlainExtractor, build_features
 from semavoid.maps.build import MapOptions, prepare_map
 from semavoid.maps.colmap import run_mapper

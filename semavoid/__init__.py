@@ -60,17 +60,17 @@ _EXPORTS: dict[str, str] = {
     "SemavoidError": ".errors",
     # eval
     "evaluate_avoidance": ".eval",
-    # eval.make_hpatches
-    "write_homography_sequences": ".eval.make_hpatches",
-    # eval.matchers
-    "Matcher": ".eval.matchers",
-    "register_matcher": ".eval.matchers",
-    # eval.paper_report
-    "paper_table": ".eval.paper_report",
-    "read_results": ".eval.paper_report",
-    # eval.registry
-    "BenchmarkResult": ".eval.registry",
-    "register_benchmark": ".eval.registry",
+    # eval.hpatches.synthetic
+    "write_homography_sequences": ".eval.hpatches.synthetic",
+    # eval.matching.matchers
+    "Matcher": ".eval.matching.matchers",
+    "register_matcher": ".eval.matching.matchers",
+    # eval.paper.report
+    "paper_table": ".eval.paper.report",
+    "read_results": ".eval.paper.report",
+    # eval.core.registry
+    "BenchmarkResult": ".eval.core.registry",
+    "register_benchmark": ".eval.core.registry",
     # features
     "build_features": ".features",
     "FeatureMethod": ".features",
@@ -161,10 +161,10 @@ if TYPE_CHECKING:
     from .distill.peaks import peak_prominence_hinge
     from .errors import ConfigError, DataError, MissingResourceError, SemavoidError
     from .eval import evaluate_avoidance
-    from .eval.make_hpatches import write_homography_sequences
-    from .eval.matchers import Matcher, register_matcher
-    from .eval.paper_report import paper_table, read_results
-    from .eval.registry import BenchmarkResult, register_benchmark
+    from .eval.core.registry import BenchmarkResult, register_benchmark
+    from .eval.hpatches.synthetic import write_homography_sequences
+    from .eval.matching.matchers import Matcher, register_matcher
+    from .eval.paper.report import paper_table, read_results
     from .features import FeatureMethod, Features, SemanticFilter, build_features, register_features
     from .keypoints import coverage_scores, kept_fraction, on_mask_fraction, select_keypoints, to_pixel_centres
     from .losses import (

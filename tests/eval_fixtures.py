@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 from skimage import data as skdata
 
-from semavoid.eval.avoidance_data import voc_colormap
-from semavoid.eval.make_hpatches import write_homography_sequences
+from semavoid.eval.avoidance.data import voc_colormap
+from semavoid.eval.hpatches.synthetic import write_homography_sequences
 
 
 def write_hpatches(root: Path, seed: int = 0, size: tuple[int, int] = (320, 240)) -> list[str]:

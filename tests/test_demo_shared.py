@@ -19,7 +19,7 @@ from semavoid.detectors import DenseSIFTDetector, build_detector
 from semavoid.detectors.tiny_shared import sample_descriptor_grid
 from semavoid.distill import DistillationModule
 from semavoid.errors import ConfigError
-from semavoid.eval.matching_check import PHOTOS, matching_figures, skimage_photo, write_photo_sequences
+from semavoid.eval.summary.matching_check import PHOTOS, matching_figures, skimage_photo, write_photo_sequences
 from semavoid.pipelines.ablations import ablation_figures
 
 from .conftest import TINY_TRAIN, compose_config, cpu_trainer

@@ -16,7 +16,7 @@ from skimage import data as skdata
 import semavoid
 from semavoid.detectors.export import export_onnx, export_state_dict
 from semavoid.errors import ConfigError, DataError, MissingResourceError
-from semavoid.eval.cache import FeatureCache
+from semavoid.eval.core.cache import FeatureCache
 from semavoid.features.dense import DetectorFeatures
 from semavoid.inference import detect_folder
 from semavoid.io.images import list_images, read_rgb
@@ -108,7 +108,7 @@ def test_exif_orientation_is_applied_alike_by_detect_eval_and_training(tmp_path)
     from PIL import Image
 
     from semavoid.data.folder import folder_records
-    from semavoid.eval import bench_hpatches
+    from semavoid.eval.hpatches import benchmark as bench_hpatches
     from semavoid.features import PlainExtractor
     from semavoid.io.images import file_source
 

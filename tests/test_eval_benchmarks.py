@@ -13,9 +13,9 @@ from skimage import data as skdata
 import semavoid.conf
 from semavoid.cli.evaluate import evaluate
 from semavoid.errors import ConfigError, DataError, MissingResourceError
-from semavoid.eval.bench_hpatches import _sequences
-from semavoid.eval.hpatches_sequences import D2NET_EXCLUDED, HPATCHES_SEQUENCES
-from semavoid.eval.registry import benchmark_config, get_benchmark
+from semavoid.eval.core.registry import benchmark_config, get_benchmark
+from semavoid.eval.hpatches.benchmark import _sequences
+from semavoid.eval.hpatches.sequences import D2NET_EXCLUDED, HPATCHES_SEQUENCES
 from semavoid.features import build_features
 
 from .coco_fixture import write_tiny_coco

@@ -11,14 +11,14 @@ import torch
 from skimage import data as skdata
 
 from semavoid.errors import ConfigError
-from semavoid.eval.avoidance_data import read_voc_labels, voc_colormap
-from semavoid.eval.bench_avoidance import on_mask_stats
-from semavoid.eval.cache import FeatureCache
+from semavoid.eval.avoidance.benchmark import on_mask_stats
+from semavoid.eval.avoidance.data import read_voc_labels, voc_colormap
+from semavoid.eval.core.cache import FeatureCache
+from semavoid.eval.core.registry import BENCHMARKS, get_benchmark
+from semavoid.eval.core.report import comparison_table
 from semavoid.eval.geometry import estimate_homography
-from semavoid.eval.homography import corner_error, match_accuracy, reprojection_errors, warp_points
-from semavoid.eval.matching import mutual_nn_match
-from semavoid.eval.registry import BENCHMARKS, get_benchmark
-from semavoid.eval.report import comparison_table
+from semavoid.eval.hpatches.metrics import corner_error, match_accuracy, reprojection_errors, warp_points
+from semavoid.eval.matching.mnn import mutual_nn_match
 from semavoid.features import GroundTruthMasker, PlainExtractor, SemanticFilter, build_features
 
 H = np.array([[1.05, 0.02, 5.0], [-0.01, 0.98, -3.0], [1e-4, -5e-5, 1.0]])
@@ -76,7 +76,7 @@ def test_mutual_nearest_neighbours_are_exact_and_cross_checked():
 
 
 def test_the_ratio_test_drops_ambiguous_pairs_in_both_directions(monkeypatch):
-    import semavoid.eval.matching as matching
+    import semavoid.eval.matching.mnn as matching
 
     rng = np.random.default_rng(3)
     d0 = rng.normal(size=(8, 500)).astype(np.float32)

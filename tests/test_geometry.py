@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from semavoid.errors import ConfigError, MissingResourceError
-from semavoid.eval.bench_hpatches import HPatchesConfig
-from semavoid.eval.bench_relpose import RelPoseConfig, run_relpose
-from semavoid.eval.cache import FeatureCache
+from semavoid.eval.core.cache import FeatureCache
 from semavoid.eval.geometry import Estimator, estimate_homography, estimate_relative_pose
-from semavoid.eval.homography import corner_error
-from semavoid.eval.pose import rotation_error_deg, translation_error_deg
+from semavoid.eval.hpatches.benchmark import HPatchesConfig
+from semavoid.eval.hpatches.metrics import corner_error
+from semavoid.eval.relpose.benchmark import RelPoseConfig, run_relpose
+from semavoid.eval.relpose.pose_errors import rotation_error_deg, translation_error_deg
 from semavoid.pipelines.evaluate import evaluate
 
 from .conftest import compose_eval

@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from semavoid.eval import bench_hpatches
-from semavoid.eval.bench_hpatches import HPatchesConfig, run_hpatches
-from semavoid.eval.cache import FeatureCache
-from semavoid.eval.homography import match_accuracy
+from semavoid.eval.core.cache import FeatureCache
+from semavoid.eval.hpatches import benchmark as bench_hpatches
+from semavoid.eval.hpatches.benchmark import HPatchesConfig, run_hpatches
+from semavoid.eval.hpatches.metrics import match_accuracy
 from semavoid.features import FeatureMethod, Features, PlainExtractor
 
 # whole-pixel offsets of lengths exactly 1, 3 and 5 px (a 3-4-5 triangle for the diagonal one)

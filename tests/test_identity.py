@@ -19,8 +19,8 @@ import torch
 from kornia.feature import LightGlue
 
 from semavoid.detectors import DETECTORS
-from semavoid.eval.lightglue import LightGlueMatcher, official_state
-from semavoid.eval.matchers import MATCHERS, MutualNNMatcher
+from semavoid.eval.matching.lightglue import LightGlueMatcher, official_state
+from semavoid.eval.matching.matchers import MATCHERS, MutualNNMatcher
 from semavoid.features import FEATURE_METHODS, build_features
 from semavoid.features.h5 import identity_json
 from semavoid.features.kornia_native import _keynet_weights

@@ -13,17 +13,17 @@ import pytest
 # modules a training run does not use unless its config names them (not kornia.feature.lightglue: ``import kornia``
 # loads it, and the detectors need kornia)
 NOT_FOR_TRAINING = (
-    "semavoid.eval.bench_avoidance",
-    "semavoid.eval.bench_hpatches",
-    "semavoid.eval.bench_relpose",
-    "semavoid.eval.make_hpatches",
-    "semavoid.eval.hpatches_sequences",
-    "semavoid.eval.relpose_data",
-    "semavoid.eval.trajectory",
-    "semavoid.eval.lightglue",
+    "semavoid.eval.avoidance.benchmark",
+    "semavoid.eval.hpatches.benchmark",
+    "semavoid.eval.relpose.benchmark",
+    "semavoid.eval.hpatches.synthetic",
+    "semavoid.eval.hpatches.sequences",
+    "semavoid.eval.relpose.pairs",
+    "semavoid.eval.relpose.trajectory",
+    "semavoid.eval.matching.lightglue",
     "semavoid.eval.geometry",
-    "semavoid.eval.paper_tables",
-    "semavoid.eval.paper_report",
+    "semavoid.eval.paper.tables",
+    "semavoid.eval.paper.report",
     "semavoid.eval.footage",
     "pycolmap",
     "poselib",
@@ -54,9 +54,9 @@ def test_benchmarks_register_on_first_lookup():
     """The built-in benchmarks and matchers are still there for whoever asks (``semavoid-eval``), by name or by
     listing the registry."""
     code = (
-        "import sys; from semavoid.eval.registry import BENCHMARKS, get_benchmark; "
-        "from semavoid.eval.matchers import MATCHERS; "
-        "assert 'semavoid.eval.bench_hpatches' not in sys.modules; "
+        "import sys; from semavoid.eval.core.registry import BENCHMARKS, get_benchmark; "
+        "from semavoid.eval.matching.matchers import MATCHERS; "
+        "assert 'semavoid.eval.hpatches.benchmark' not in sys.modules; "
         "print(get_benchmark('relpose').name, {'avoidance', 'hpatches'} <= set(BENCHMARKS), sorted(MATCHERS))"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

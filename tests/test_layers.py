@@ -39,7 +39,7 @@ LEVEL = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 
 
 def _unit(module: str) -> str:
-    """``semavoid.eval.cache`` -> ``eval``; a top-level module (``semavoid.losses``) is its own unit."""
+    """``semavoid.eval.core.cache`` -> ``eval``; a top-level module (``semavoid.losses``) is its own unit."""
     parts = module.split(".")
     return parts[1] if len(parts) > 1 else ""
 

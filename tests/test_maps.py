@@ -10,7 +10,7 @@ import pycolmap
 import pytest
 
 from semavoid.errors import ConfigError, DataError
-from semavoid.eval.matchers import MutualNNMatcher
+from semavoid.eval.matching.matchers import MutualNNMatcher
 from semavoid.features import Features
 from semavoid.maps import colmap
 from semavoid.maps.build import MapOptions, build_map

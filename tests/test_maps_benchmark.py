@@ -8,7 +8,7 @@ import pytest
 from hydra import compose, initialize_config_module
 
 from semavoid.errors import ConfigError
-from semavoid.eval.registry import benchmark_config, get_benchmark
+from semavoid.eval.core.registry import benchmark_config, get_benchmark
 from semavoid.pipelines.evaluate import evaluate
 
 

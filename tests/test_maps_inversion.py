@@ -9,7 +9,7 @@ import pycolmap
 import pytest
 
 from semavoid.errors import ConfigError, DataError
-from semavoid.eval.matchers import MutualNNMatcher
+from semavoid.eval.matching.matchers import MutualNNMatcher
 from semavoid.features import Features
 from semavoid.maps.build import MapOptions, build_map
 from semavoid.maps.folder import read_map_folder, write_scene

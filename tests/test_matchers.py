@@ -17,10 +17,10 @@ from skimage import data as skdata
 
 from semavoid.detectors import ALIKEDDetector, DISKDetector, XFeatDetector, build_detector, train_detection_only
 from semavoid.errors import ConfigError, DataError, MissingResourceError
-from semavoid.eval.lightglue import LightGlueMatcher, lightglue_features_of, official_state
-from semavoid.eval.make_hpatches import write_homography_sequences
-from semavoid.eval.matchers import MutualNNMatcher, build_matcher
-from semavoid.eval.matching import mutual_nn_match
+from semavoid.eval.hpatches.synthetic import write_homography_sequences
+from semavoid.eval.matching.lightglue import LightGlueMatcher, lightglue_features_of, official_state
+from semavoid.eval.matching.matchers import MutualNNMatcher, build_matcher
+from semavoid.eval.matching.mnn import mutual_nn_match
 from semavoid.features import Features, build_features
 from semavoid.features.dense import DetectorFeatures
 from semavoid.features.descriptors import DeDoDeDescriptor

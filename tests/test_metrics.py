@@ -13,10 +13,10 @@ import torch
 from semavoid import load_detector
 from semavoid.callbacks import AvoidanceRate
 from semavoid.eval import evaluate_avoidance
-from semavoid.eval.avoidance_data import synthetic_records
-from semavoid.eval.bench_avoidance import AvoidanceConfig, run_avoidance
-from semavoid.eval.cache import FeatureCache
-from semavoid.eval.summary import write_summary
+from semavoid.eval.avoidance.benchmark import AvoidanceConfig, run_avoidance
+from semavoid.eval.avoidance.data import synthetic_records
+from semavoid.eval.core.cache import FeatureCache
+from semavoid.eval.summary.held_out import write_summary
 from semavoid.features.dense import DetectorFeatures
 from semavoid.features.semantic_filter import PlainExtractor
 from semavoid.keypoints import on_mask_fraction

@@ -14,10 +14,11 @@ import pytest
 from semavoid.cli.common import options
 from semavoid.cli.paper_table import PaperTableConfig, print_table
 from semavoid.errors import ConfigError, MissingResourceError, SemavoidError
-from semavoid.eval.bench_relpose import RelPoseConfig, run_relpose
-from semavoid.eval.cache import FeatureCache
-from semavoid.eval.paper_report import average_rank, paper_table, read_results
-from semavoid.eval.paper_tables import (
+from semavoid.eval.core.cache import FeatureCache
+from semavoid.eval.core.registry import get_benchmark
+from semavoid.eval.core.report import write_result
+from semavoid.eval.paper.report import average_rank, paper_table, read_results
+from semavoid.eval.paper.tables import (
     IMC_SCENES,
     PAPER_TABLES,
     TABLE1_YOLO,
@@ -26,8 +27,7 @@ from semavoid.eval.paper_tables import (
     TABLE4_IMC,
     TABLE5_WILDSLAM,
 )
-from semavoid.eval.registry import get_benchmark
-from semavoid.eval.report import write_result
+from semavoid.eval.relpose.benchmark import RelPoseConfig, run_relpose
 
 from .conftest import compose_command, compose_eval
 from .eval_fixtures import write_hpatches

@@ -9,11 +9,11 @@ from kornia.feature.dedode.utils import dedode_denormalize_pixel_coordinates, sa
 from skimage import data as skdata
 
 from semavoid.detectors.loading import load_detector
-from semavoid.eval.bench_hpatches import HPatchesConfig, run_hpatches
-from semavoid.eval.cache import FeatureCache
+from semavoid.eval.core.cache import FeatureCache
 from semavoid.eval.geometry import estimate_homography
-from semavoid.eval.homography import corner_error, match_accuracy, reprojection_errors, warp_points
-from semavoid.eval.make_hpatches import write_homography_sequences
+from semavoid.eval.hpatches.benchmark import HPatchesConfig, run_hpatches
+from semavoid.eval.hpatches.metrics import corner_error, match_accuracy, reprojection_errors, warp_points
+from semavoid.eval.hpatches.synthetic import write_homography_sequences
 from semavoid.features import FeatureMethod, Features, PlainExtractor
 from semavoid.features.dense import DetectorFeatures
 from semavoid.features.descriptors import build_descriptor

@@ -9,7 +9,7 @@ import pytest
 
 from semavoid.cli.evaluate import evaluate
 from semavoid.errors import ConfigError
-from semavoid.eval.registry import benchmark_config, get_benchmark
+from semavoid.eval.core.registry import benchmark_config, get_benchmark
 from semavoid.privacy.config import PrivacyConfig
 from semavoid.privacy.report import write_report
 from semavoid.privacy.sparse import HKT, LKT, budget

@@ -97,8 +97,8 @@ def test_plugins_load_once_on_the_first_unknown_name_and_a_broken_one_is_skipped
 
 def test_every_kind_has_its_group():
     from semavoid.detectors import DETECTORS
-    from semavoid.eval.matchers import MATCHERS
-    from semavoid.eval.registry import BENCHMARKS
+    from semavoid.eval.core.registry import BENCHMARKS
+    from semavoid.eval.matching.matchers import MATCHERS
     from semavoid.features import FEATURE_METHODS
 
     groups = {r.kind: r.group for r in (DETECTORS, MASK_SOURCES, FEATURE_METHODS, MATCHERS, BENCHMARKS)}

@@ -167,7 +167,7 @@ def test_synthetic_prw_is_a_readable_prw_whose_people_can_be_reidentified(tmp_pa
 
 
 def test_full_frames_keep_every_query_and_budget_their_native_pixels(prw):
-    from semavoid.eval.cache import FeatureCache
+    from semavoid.eval.core.cache import FeatureCache
     from semavoid.features.base import Features
     from semavoid.privacy.benchmark import _samples
     from semavoid.privacy.sparse import HKT

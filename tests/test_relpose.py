@@ -11,19 +11,19 @@ import numpy as np
 import pytest
 
 from semavoid.errors import DataError, MissingResourceError
-from semavoid.eval.bench_relpose import RelPoseConfig, run_relpose
-from semavoid.eval.cache import FeatureCache
+from semavoid.eval.core.cache import FeatureCache
+from semavoid.eval.core.registry import BENCHMARKS
 from semavoid.eval.geometry import estimate_relative_pose
-from semavoid.eval.pose import (
+from semavoid.eval.relpose.benchmark import RelPoseConfig, run_relpose
+from semavoid.eval.relpose.pairs import read_imc_pairs, read_pairs_file
+from semavoid.eval.relpose.pose_errors import (
     accuracy_at,
     mean_average_accuracy,
     pose_error_deg,
     rotation_error_deg,
     translation_error_deg,
 )
-from semavoid.eval.registry import BENCHMARKS
-from semavoid.eval.relpose_data import read_imc_pairs, read_pairs_file
-from semavoid.eval.trajectory import read_trajectory_pairs
+from semavoid.eval.relpose.trajectory import read_trajectory_pairs
 from semavoid.features import Features
 
 K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
@@ -277,7 +277,7 @@ def test_run_relpose_end_to_end(tmp_path):
 
 def test_invalid_ground_truth_geometry_is_a_clear_error():
     from semavoid.errors import DataError
-    from semavoid.eval.relpose_data import PosePair
+    from semavoid.eval.relpose.pairs import PosePair
 
     K, R, t = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]), np.eye(3), np.array([1.0, 0, 0])
     PosePair("a", "b", Path("a"), Path("b"), K, K, R, t)

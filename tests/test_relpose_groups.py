@@ -9,11 +9,11 @@ import pytest
 from omegaconf import OmegaConf
 
 from semavoid.errors import ConfigError
-from semavoid.eval.bench_relpose import run_relpose
-from semavoid.eval.cache import FeatureCache
-from semavoid.eval.registry import benchmark_config, get_benchmark
-from semavoid.eval.relpose_metrics import relpose_metrics
-from semavoid.eval.trajectory import sequence_name
+from semavoid.eval.core.cache import FeatureCache
+from semavoid.eval.core.registry import benchmark_config, get_benchmark
+from semavoid.eval.relpose.benchmark import run_relpose
+from semavoid.eval.relpose.metrics import relpose_metrics
+from semavoid.eval.relpose.trajectory import sequence_name
 
 from .conftest import compose_eval
 from .test_relpose import K, StubExtractor, rot, scene, tum_line, write_image

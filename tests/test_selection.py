@@ -14,7 +14,7 @@ from skimage import data as skdata
 from semavoid.cli.evaluate import evaluate
 from semavoid.detectors import build_detector
 from semavoid.errors import ConfigError
-from semavoid.eval.avoidance_data import voc_colormap
+from semavoid.eval.avoidance.data import voc_colormap
 from semavoid.features.dense import DetectorFeatures
 
 from .conftest import compose_eval

@@ -12,7 +12,7 @@ import torch
 from skimage import data as skdata
 
 from semavoid.errors import ConfigError
-from semavoid.eval.cache import FeatureCache
+from semavoid.eval.core.cache import FeatureCache
 from semavoid.features import GroundTruthMasker, SemanticFilter, build_features
 from semavoid.features.h5 import read_features, write_features
 from semavoid.masks import CocoMaskSource, FolderMaskSource, LiteSegNet, SegNetMaskSource, SyntheticMaskSource

@@ -19,8 +19,8 @@ from semavoid.detectors import SuperPointDetector, build_detector, load_detector
 from semavoid.detectors.export import export_onnx, export_state_dict
 from semavoid.distill import DistillationModule
 from semavoid.errors import DataError, MissingResourceError
-from semavoid.eval.lightglue import lightglue_features_of, official_state
-from semavoid.eval.matchers import build_matcher
+from semavoid.eval.matching.lightglue import lightglue_features_of, official_state
+from semavoid.eval.matching.matchers import build_matcher
 from semavoid.features import build_features
 from semavoid.io.weights import hub_cache_dir
 

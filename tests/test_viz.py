@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from semavoid.eval.registry import Benchmark, BenchmarkResult
-from semavoid.eval.report import write_curves
+from semavoid.eval.core.registry import Benchmark, BenchmarkResult
+from semavoid.eval.core.report import write_curves
 from semavoid.viz import curve_figure, line_plot, write_line_plot
 
 KS = [16, 32, 64, 128, 256]

@@ -15,7 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig
 
 from ..errors import ConfigError, SemavoidError
-from ..eval.paper_report import paper_table, read_results, table_names
+from ..eval.paper.report import paper_table, read_results, table_names
 from .common import options, report_and_exit
 
 __all__ = ["PaperTableConfig", "print_table", "main"]

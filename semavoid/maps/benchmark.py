@@ -16,9 +16,9 @@ import numpy as np
 from tqdm import tqdm
 
 from ..errors import ConfigError
-from ..eval.cache import FeatureCache
-from ..eval.matchers import Matcher
-from ..eval.registry import BenchmarkResult, register_benchmark
+from ..eval.core.cache import FeatureCache
+from ..eval.core.registry import BenchmarkResult, register_benchmark
+from ..eval.matching.matchers import Matcher
 from .build import MapInputs, MapOptions, prepare_map, reconstruct, write_summary
 from .scene import MultiViewConfig
 from .sources import SOURCES, folder_inputs, synthetic_inputs, tum_inputs

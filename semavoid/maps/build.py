@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, DataError
-from ..eval.cache import FeatureCache
-from ..eval.matchers import Matcher
+from ..eval.core.cache import FeatureCache
+from ..eval.matching.matchers import Matcher
 from ..features import Extractor, Features
 from ..features.h5 import identity_json
 from ..utils import json_number

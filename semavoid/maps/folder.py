@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from ..errors import DataError, MissingResourceError
-from ..eval.trajectory import quaternion_to_matrix
+from ..eval.relpose.trajectory import quaternion_to_matrix
 from ..io.images import image_files
 from ..masks.folder import FolderMaskSource
 from .build import MapInputs

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigError, DataError
-from ..eval.matchers import Matcher
+from ..eval.matching.matchers import Matcher
 from ..features import Features
 from .colmap import COLMAP_PIXEL_OFFSET, require_pycolmap
 from .stats import MIN_ALIGNED, align_sim3, aligned_errors, pose_key, registered_cameras

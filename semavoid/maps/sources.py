@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from ..eval.trajectory import read_frame_poses
+from ..eval.relpose.trajectory import read_frame_poses
 from .build import MapInputs
 from .colmap import colmap_intrinsics
 from .folder import read_map_folder, write_scene

@@ -12,8 +12,8 @@ import numpy as np
 from tqdm import tqdm
 
 from ..errors import DataError
-from ..eval.cache import FeatureCache
-from ..eval.matchers import Matcher
+from ..eval.core.cache import FeatureCache
+from ..eval.matching.matchers import Matcher
 from ..features import Features
 from ..io.images import file_source, read_rgb
 from .matches import MAX_HLOC_KEYPOINTS, has_matches, open_matches, read_matches, write_matches

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..eval.pose import rotation_error_deg
+from ..eval.relpose.pose_errors import rotation_error_deg
 from .colmap import COLMAP_PIXEL_OFFSET
 
 __all__ = [

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import TrainConfig, TrainPlan
-from ..eval.matching_check import format_matching
+from ..eval.summary.matching_check import format_matching
 
 log = logging.getLogger("semavoid")
 

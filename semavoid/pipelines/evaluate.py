@@ -12,10 +12,10 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from ..errors import ConfigError
-from ..eval.cache import FeatureCache
-from ..eval.matchers import build_matcher
-from ..eval.registry import Benchmark, BenchmarkResult, benchmark_config, get_benchmark
-from ..eval.report import comparison_table, write_curves, write_figures, write_result
+from ..eval.core.cache import FeatureCache
+from ..eval.core.registry import Benchmark, BenchmarkResult, benchmark_config, get_benchmark
+from ..eval.core.report import comparison_table, write_curves, write_figures, write_result
+from ..eval.matching.matchers import build_matcher
 from ..features import GroundTruthMasker, PlainExtractor, SemanticFilter, build_features
 from ..features.semantic_filter import ORACLE_TAG
 from ..masks.base import build_mask_source

@@ -10,8 +10,8 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from ..errors import ConfigError
-from ..eval.matchers import build_matcher
-from ..eval.registry import validated_config
+from ..eval.core.registry import validated_config
+from ..eval.matching.matchers import build_matcher
 from ..maps.build import MapOptions, build_map
 from ..maps.folder import read_map_folder
 from .evaluate import _extractor

@@ -22,8 +22,8 @@ from ..detectors.weights import weights_module
 from ..distill.checkpoint_io import AtomicCheckpointIO
 from ..distill.module import DistillationModule
 from ..errors import ConfigError, DataError, MissingResourceError
-from ..eval.matching_check import format_matching, matching_summary
-from ..eval.summary import format_summary, write_summary
+from ..eval.summary.held_out import format_summary, write_summary
+from ..eval.summary.matching_check import format_matching, matching_summary
 from ..io.weights import extract_state_dict, read_state_dict, refusal_reason, spec_sidecar
 from ..utils import ensure_writable
 from .ablations import run_ablations

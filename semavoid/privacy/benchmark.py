@@ -11,8 +11,8 @@ import numpy as np
 import torch
 
 from ..errors import ConfigError, DataError
-from ..eval.cache import FeatureCache
-from ..eval.registry import BenchmarkResult, register_benchmark
+from ..eval.core.cache import FeatureCache
+from ..eval.core.registry import BenchmarkResult, register_benchmark
 from ..features import GroundTruthMasker
 from .attack import attack_key, train_attack
 from .config import PrivacyConfig, ProbeConfig

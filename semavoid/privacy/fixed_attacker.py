@@ -13,7 +13,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from ..errors import ConfigError
-from ..eval.cache import FeatureCache
+from ..eval.core.cache import FeatureCache
 from ..features import PlainExtractor, build_features
 from .config import AttackerConfig
 from .inversion import AttackSample, InversionModule, SparseFeatureDataset

@@ -26,12 +26,12 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, DataError, MissingResourceError
-from ..io.images import file_source, load_rgb
-from ..metrics import on_mask_stats
-from .avoidance_data import coco_records, synthetic_records, voc_records
-from .cache import FeatureCache
-from .registry import BenchmarkResult, register_benchmark
+from ...errors import ConfigError, DataError, MissingResourceError
+from ...io.images import file_source, load_rgb
+from ...metrics import on_mask_stats
+from ..core.cache import FeatureCache
+from ..core.registry import BenchmarkResult, register_benchmark
+from .data import coco_records, synthetic_records, voc_records
 
 log = logging.getLogger("semavoid.eval")
 

@@ -13,10 +13,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..data.synthetic import SceneConfig, render_scene
-from ..errors import ConfigError, DataError, MissingResourceError
-from ..masks.coco import CocoMaskSource
-from ..masks.synthetic import SyntheticMaskSource
+from ...data.synthetic import SceneConfig, render_scene
+from ...errors import ConfigError, DataError, MissingResourceError
+from ...masks.coco import CocoMaskSource
+from ...masks.synthetic import SyntheticMaskSource
 
 __all__ = ["VOC_CLASSES", "voc_colormap", "read_voc_labels", "voc_records", "coco_records", "synthetic_records"]
 
@@ -114,7 +114,7 @@ def synthetic_records(
     classes: Sequence[str], min_fraction: float, num_images: int, seed: int, size: int
 ) -> tuple[list[dict[str, Any]], int]:
     """The demo's held-out ``test`` scenes (the same images as the training summary for the same seed)."""
-    from ..data.datasets import SPLITS
+    from ...data.datasets import SPLITS
 
     masks = SyntheticMaskSource(list(classes))
     scene = SceneConfig(height=size, width=size)

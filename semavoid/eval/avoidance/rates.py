@@ -9,8 +9,8 @@ from collections.abc import Callable, Iterable, Sequence
 import torch
 from torch import Tensor
 
-from ..detectors.base import Detector
-from ..metrics import AvoidanceMetric, avoidance_batch_stats, avoidance_keys
+from ...detectors.base import Detector
+from ...metrics import AvoidanceMetric, avoidance_batch_stats, avoidance_keys
 
 __all__ = ["evaluate_avoidance"]
 

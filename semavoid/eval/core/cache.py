@@ -12,9 +12,9 @@ from typing import Any
 import h5py
 import numpy as np
 
-from ..errors import ConfigError
-from ..features import Extractor, Features
-from ..features.h5 import identity_json, is_complete, open_features, read_features, write_features
+from ...errors import ConfigError
+from ...features import Extractor, Features
+from ...features.h5 import identity_json, is_complete, open_features, read_features, write_features
 
 log = logging.getLogger("semavoid.eval")
 

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..config import parse_section
-from ..registry import Registry
+from ...config import parse_section
+from ...registry import Registry
 
 __all__ = [
     "BenchmarkResult", "Benchmark", "BENCHMARKS", "register_benchmark", "get_benchmark", "benchmark_config",
@@ -51,7 +51,7 @@ class Benchmark:
 
 ENTRY_POINT_GROUP = "semavoid.benchmarks"
 # imported on the registry's first read, not with semavoid.eval: training imports the package, never a benchmark
-BUILTIN_BENCHMARKS = ("semavoid.eval.bench_avoidance", "semavoid.eval.bench_hpatches", "semavoid.eval.bench_relpose")
+BUILTIN_BENCHMARKS = tuple(f"semavoid.eval.{name}.benchmark" for name in ("avoidance", "hpatches", "relpose"))
 BENCHMARKS: Registry[Benchmark] = Registry(
     "benchmark", group=ENTRY_POINT_GROUP, origin=lambda bench: bench.run, builtins=BUILTIN_BENCHMARKS
 )
@@ -75,7 +75,7 @@ def register_benchmark(
         table_keys: metric-key prefixes shown in comparison tables (overall values; per-subset keys hold a ``/``).
         log_x: plot the curves on a log x axis.
         matches: the benchmark matches features: ``run`` also takes ``matcher=`` (a
-            :class:`~semavoid.eval.matchers.Matcher`, what ``matcher=mnn|lightglue`` builds).
+            :class:`~semavoid.eval.matching.matchers.Matcher`, what ``matcher=mnn|lightglue`` builds).
     """
 
     def deco(fn: Callable[..., BenchmarkResult]) -> Callable[..., BenchmarkResult]:

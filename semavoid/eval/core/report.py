@@ -11,8 +11,8 @@ from typing import Any
 
 import cv2
 
-from ..utils import json_number
-from ..viz import overlay_grid, write_line_plot
+from ...utils import json_number
+from ...viz import overlay_grid, write_line_plot
 from .registry import Benchmark, BenchmarkResult
 
 __all__ = ["write_result", "write_curves", "write_figures", "comparison_table", "table_columns"]

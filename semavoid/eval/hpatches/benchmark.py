@@ -1,7 +1,7 @@
-"""The ``hpatches`` benchmark: MMA and MHA on HPatches sequences (protocol in :mod:`semavoid.eval.homography`).
+"""The ``hpatches`` benchmark: MMA and MHA on HPatches sequences (protocol in :mod:`semavoid.eval.hpatches.metrics`).
 
 Keypoints are read as every feature method reports them, pixel centres at integers, and ``H_1_k`` is applied to them
-unchanged (:data:`~semavoid.eval.homography.PIXEL_CONVENTION`, written to ``info.json``).
+unchanged (:data:`~semavoid.eval.hpatches.metrics.PIXEL_CONVENTION`, written to ``info.json``).
 """
 
 from __future__ import annotations
@@ -13,14 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, DataError, MissingResourceError
-from ..io.images import file_source, load_rgb
-from .cache import FeatureCache
-from .geometry import Estimator, estimate_homography, require_estimator
-from .homography import PIXEL_CONVENTION, corner_error, match_accuracy, reprojection_errors
-from .hpatches_sequences import HPATCHES_SEQUENCES, SEQUENCE_SETS
-from .matchers import Matcher, MutualNNMatcher, image_size
-from .registry import BenchmarkResult, register_benchmark
+from ...errors import ConfigError, DataError, MissingResourceError
+from ...io.images import file_source, load_rgb
+from ..core.cache import FeatureCache
+from ..core.registry import BenchmarkResult, register_benchmark
+from ..geometry import Estimator, estimate_homography, require_estimator
+from ..matching.matchers import Matcher, MutualNNMatcher, image_size
+from .metrics import PIXEL_CONVENTION, corner_error, match_accuracy, reprojection_errors
+from .sequences import HPATCHES_SEQUENCES, SEQUENCE_SETS
 
 log = logging.getLogger("semavoid.eval")
 

@@ -25,14 +25,14 @@ import numpy as np
 import torch
 from kornia.feature import LightGlue
 
-from ..detectors import ALIKEDDetector, DISKDetector, SuperPointDetector, XFeatDetector
-from ..errors import ConfigError, DataError, MissingResourceError
-from ..features import FeatureMethod, Features
-from ..features.dense import DetectorFeatures
-from ..features.descriptors import DeDoDeDescriptor, OwnDescriptor
-from ..features.kornia_native import AlikedFeatures, DiskFeatures, KeyNetAffNetHardNetFeatures, XFeatFeatures
-from ..features.opencv import SiftFeatures
-from ..io.weights import hub_cache_dir, read_weights, state_sha1
+from ...detectors import ALIKEDDetector, DISKDetector, SuperPointDetector, XFeatDetector
+from ...errors import ConfigError, DataError, MissingResourceError
+from ...features import FeatureMethod, Features
+from ...features.dense import DetectorFeatures
+from ...features.descriptors import DeDoDeDescriptor, OwnDescriptor
+from ...features.kornia_native import AlikedFeatures, DiskFeatures, KeyNetAffNetHardNetFeatures, XFeatFeatures
+from ...features.opencv import SiftFeatures
+from ...io.weights import hub_cache_dir, read_weights, state_sha1
 from .matchers import ImageSize, Matcher, register_matcher
 
 __all__ = [

@@ -15,14 +15,14 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..features import FeatureMethod, Features
-from ..identity import Identified
-from ..io.images import load_rgb
-from ..registry import Registry
-from .cache import FeatureCache
-from .matching import mutual_nn_match
-from .registry import validated_config
+from ...errors import ConfigError
+from ...features import FeatureMethod, Features
+from ...identity import Identified
+from ...io.images import load_rgb
+from ...registry import Registry
+from ..core.cache import FeatureCache
+from ..core.registry import validated_config
+from .mnn import mutual_nn_match
 
 __all__ = [
     "Matcher", "MutualNNMatcher", "MNNConfig", "MATCHERS", "MatcherEntry", "register_matcher", "build_matcher",
@@ -83,7 +83,7 @@ class MNNConfig:
 
     Attributes:
         ratio: None (the paper's plain cross-check) or Lowe's ratio test in both directions
-            (:func:`~semavoid.eval.matching.mutual_nn_match`), e.g. 0.9.
+            (:func:`~semavoid.eval.matching.mnn.mutual_nn_match`), e.g. 0.9.
     """
 
     name: str = "mnn"
@@ -95,7 +95,7 @@ class MNNConfig:
 
 
 class MutualNNMatcher(Matcher):
-    """Brute-force mutual nearest neighbours of the descriptors (:func:`~semavoid.eval.matching.mutual_nn_match`),
+    """Brute-force mutual nearest neighbours of the descriptors (:func:`~semavoid.eval.matching.mnn.mutual_nn_match`),
     the matcher of every benchmark in the paper.
 
     Args:
@@ -130,7 +130,7 @@ class MatcherEntry(NamedTuple):
 
 # entry-point group ``semavoid.matchers``; LightGlue is imported on the registry's first read, not with this module
 MATCHERS: Registry[MatcherEntry] = Registry(
-    "matcher", origin=lambda entry: entry.build, builtins=("semavoid.eval.lightglue",)
+    "matcher", origin=lambda entry: entry.build, builtins=("semavoid.eval.matching.lightglue",)
 )
 
 

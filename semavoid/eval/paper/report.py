@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, DataError, MissingResourceError
-from ..features.semantic_filter import ORACLE_TAG
-from .paper_tables import ANY, PAPER_TABLES, TABLE_ALIASES, PaperTable
+from ...errors import ConfigError, DataError, MissingResourceError
+from ...features.semantic_filter import ORACLE_TAG
+from .tables import ANY, PAPER_TABLES, TABLE_ALIASES, PaperTable
 
 __all__ = ["read_results", "paper_table", "table_names", "average_rank"]
 

@@ -1,5 +1,5 @@
 """The paper's tables: its numbers as data (one dict per table, copied from the paper) and each table's layout, with
-every cell naming the semavoid result key that corresponds to it (rendered by :mod:`semavoid.eval.paper_report`).
+every cell naming the semavoid result key that corresponds to it (rendered by :mod:`semavoid.eval.paper.report`).
 
 The paper's "mAA@t" of Tables 4 and 5 is semavoid's ``acc@t`` (the fraction of pairs below t degrees), not IMC's
 mean over thresholds (``maa@t``): the paper's Wild-SLAM values are inconsistent with a mean over 1..t.

@@ -3,7 +3,7 @@
 
 The error of a pair is max(rotation error, translation-direction error) in degrees, a failed estimate counts as
 infinitely wrong. ``acc@t`` is the fraction of pairs below ``t`` degrees (the paper's "mAA@t"), ``maa@t`` the IMC /
-SuperGlue mean of the accuracies at 1..t degrees (:mod:`semavoid.eval.relpose_metrics`).
+SuperGlue mean of the accuracies at 1..t degrees (:mod:`semavoid.eval.relpose.metrics`).
 """
 
 from __future__ import annotations
@@ -16,15 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..io.images import file_source, load_rgb
-from .cache import FeatureCache
-from .geometry import Estimator, estimate_relative_pose, require_estimator
-from .matchers import Matcher, MutualNNMatcher, image_size
-from .pose import accuracy_at, rotation_error_deg, translation_error_deg
-from .registry import BenchmarkResult, register_benchmark
-from .relpose_data import PosePair, read_imc_pairs, read_pairs_file
-from .relpose_metrics import relpose_metrics
+from ...errors import ConfigError
+from ...io.images import file_source, load_rgb
+from ..core.cache import FeatureCache
+from ..core.registry import BenchmarkResult, register_benchmark
+from ..geometry import Estimator, estimate_relative_pose, require_estimator
+from ..matching.matchers import Matcher, MutualNNMatcher, image_size
+from .metrics import relpose_metrics
+from .pairs import PosePair, read_imc_pairs, read_pairs_file
+from .pose_errors import accuracy_at, rotation_error_deg, translation_error_deg
 from .trajectory import TrajectorySequence, read_sequences, read_trajectory_pairs
 
 log = logging.getLogger("semavoid.eval")

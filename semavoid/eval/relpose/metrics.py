@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .pose import accuracy_at, mean_average_accuracy
+from .pose_errors import accuracy_at, mean_average_accuracy
 
 __all__ = ["HEADLINES", "pose_summary", "relpose_metrics"]
 

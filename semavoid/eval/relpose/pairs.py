@@ -14,8 +14,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..errors import DataError, MissingResourceError
-from ..io.images import image_files
+from ...errors import DataError, MissingResourceError
+from ...io.images import image_files
 
 log = logging.getLogger("semavoid.eval")
 

@@ -10,7 +10,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from ..errors import DataError
+from ...errors import DataError
 
 __all__ = [
     "rotation_error_deg",

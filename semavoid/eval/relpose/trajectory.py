@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError, DataError, MissingResourceError
-from ..io.images import IMAGE_EXTS, image_files
-from .relpose_data import PosePair, no_pairs
+from ...errors import ConfigError, DataError, MissingResourceError
+from ...io.images import IMAGE_EXTS, image_files
+from .pairs import PosePair, no_pairs
 
 log = logging.getLogger("semavoid.eval")
 

@@ -12,11 +12,11 @@ import cv2
 import torch
 from torch import Tensor
 
-from ..callbacks.overlays import render_overlays
-from ..detectors.base import Detector
-from ..errors import DataError
-from ..viz import write_line_plot
-from .avoidance import evaluate_avoidance
+from ...callbacks.overlays import render_overlays
+from ...detectors.base import Detector
+from ...errors import DataError
+from ...viz import write_line_plot
+from ..avoidance.rates import evaluate_avoidance
 
 __all__ = ["write_summary", "format_summary"]
 

@@ -1,8 +1,8 @@
 """The summary's matching check: do a distilled student's own descriptors still match as the teacher's do?
 
 A download-free HPatches-layout set is written from scikit-image photos under random homographies
-(:func:`~semavoid.eval.make_hpatches.write_homography_sequences`), and every detector is measured on it by the
-``hpatches`` benchmark (:func:`~semavoid.eval.bench_hpatches.run_hpatches`: mutual-nearest-neighbour matches of the
+(:func:`~semavoid.eval.hpatches.synthetic.write_homography_sequences`), and every detector is measured on it by the
+``hpatches`` benchmark (:func:`~semavoid.eval.hpatches.benchmark.run_hpatches`: mutual-nearest-neighbour matches of the
 detector's own descriptors, MMA and MHA), alone and against the teacher's features on each sequence's first image
 (:class:`AgainstReference`): a student can match well with itself and no longer with what its teacher built.
 
@@ -20,13 +20,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..config import MatchingCheckConfig
-from ..detectors.base import Detector
-from ..errors import ConfigError, MissingResourceError
-from ..features import FeatureMethod, Features, PlainExtractor
-from ..features.dense import DetectorFeatures
-from ..identity import Identified
-from .cache import FeatureCache
+from ...config import MatchingCheckConfig
+from ...detectors.base import Detector
+from ...errors import ConfigError, MissingResourceError
+from ...features import FeatureMethod, Features, PlainExtractor
+from ...features.dense import DetectorFeatures
+from ...identity import Identified
+from ..core.cache import FeatureCache
 
 log = logging.getLogger("semavoid")
 
@@ -73,7 +73,7 @@ def skimage_photo(name: str) -> np.ndarray:
 
 def write_photo_sequences(root: str | Path, conf: MatchingCheckConfig) -> list[str]:
     """Write one viewpoint sequence ``v_<photo>`` per photo of ``conf`` under ``root``; return their names."""
-    from .make_hpatches import write_homography_sequences
+    from ..hpatches.synthetic import write_homography_sequences
 
     photos = {f"v_{name}": skimage_photo(name) for name in conf.photos}
     if not photos:
@@ -100,7 +100,7 @@ def _hpatches(
 ) -> dict[str, float]:
     """``{<prefix>_mma@t, <prefix>_mha@t}`` of ``extractor`` on ``sequences`` of ``root`` (the ``hpatches``
     benchmark)."""
-    from .bench_hpatches import HPatchesConfig, run_hpatches
+    from ..hpatches.benchmark import HPatchesConfig, run_hpatches
 
     bench = HPatchesConfig(
         root=str(root), sequences=list(sequences), thresholds=list(conf.thresholds), max_keypoints=conf.max_keypoints

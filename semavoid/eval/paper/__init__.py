@@ -1,0 +1,1 @@
+"""The paper's tables (:mod:`.tables`) and ``semavoid-paper-table``'s report beside them (:mod:`.report`)."""
