@@ -39,13 +39,13 @@ from ..privacy.inversion import AttackSample, SparseFeatureDataset
 from ..privacy.metrics import feature_leakage, masked_fidelity
 from ..privacy.sparse import sparse_feature_image
 from .colmap import COLMAP_PIXEL_OFFSET, require_pycolmap
+from .descriptors import point_descriptors, with_colour
 from .folder import read_map_folder
 
 __all__ = [
     "MapViews", "read_map", "point_descriptors", "with_colour", "map_view_features", "map_sparse_input", "invert_map",
 ]  # fmt: skip
 
-MODES = ("mean", "observation")
 VISIBILITY = ("observed", "in_view")
 PER_VIEW = ("mae_in", "mae_out", "psnr_in", "psnr_out", "ssim_in", "ssim_out", "error_ratio")
 
@@ -83,47 +83,6 @@ def read_map(map_dir: str | Path, folder: str | Path, avoid: Sequence[str] = ("p
             raise DataError(f"{inputs.image_dir / n}: the map's image is missing or unreadable")
         images[n] = image
     return MapViews(rec, features, images, {n: inputs.masks[n] for n in names if n in inputs.masks})
-
-
-def _unit(d: np.ndarray) -> np.ndarray:
-    return d / max(float(np.linalg.norm(d)), 1e-12)
-
-
-def point_descriptors(
-    rec: Any, features: Mapping[str, Features], mode: str = "mean", image_name: str | None = None
-) -> dict[int, np.ndarray]:
-    """One descriptor per 3D point of the map.
-
-    Args:
-        rec: the ``pycolmap.Reconstruction``.
-        features: image name -> :class:`Features` of the map's images (``(D,N)`` descriptors, taken as floats).
-        mode: ``mean``: the L2-normalised mean of the descriptors of the point's track (one descriptor per point, as
-            InvSfM's maps); ``observation``: the L2-normalised descriptor of ``image_name``'s own observation of the
-            point where it has one, the ``mean`` elsewhere.
-        image_name: the audited view (``observation`` only).
-
-    Returns:
-        point3D id -> float32 ``(D,)`` of unit norm; points whose observations are all missing from ``features``
-        are left out.
-    """
-    if mode not in MODES:
-        raise ConfigError(f"descriptor mode must be one of {list(MODES)}, got {mode!r}")
-    if mode == "observation" and image_name is None:
-        raise ConfigError("mode='observation' needs image_name, the view whose observations are used")
-    names = {im.image_id: im.name for im in rec.images.values()}
-    out = {}
-    for pid, point in rec.points3D.items():
-        own, track = None, []
-        for el in point.track.elements:
-            name = names.get(el.image_id)
-            if name not in features:
-                continue
-            d = np.asarray(features[name].descriptors[:, el.point2D_idx], np.float32)
-            track.append(d)
-            own = d if name == image_name else own
-        if track:
-            out[pid] = _unit(own if mode == "observation" and own is not None else np.mean(track, 0))
-    return out
 
 
 def map_view_features(
@@ -190,14 +149,6 @@ def map_sparse_input(
     """
     f = map_view_features(rec, image_name, descriptors_of_point, size, visibility, max_points)
     return sparse_feature_image(f.keypoints, f.descriptors, *size)
-
-
-def with_colour(rec: Any, descriptors_of_point: Mapping[int, np.ndarray]) -> dict[int, np.ndarray]:
-    """Each point's descriptor ``(D,)`` followed by the RGB colour COLMAP stored for it, in [0, 1]: ``(D + 3,)``."""
-    return {
-        pid: np.concatenate([d, np.asarray(rec.points3D[pid].color, np.float32) / 255]).astype(np.float32)
-        for pid, d in descriptors_of_point.items()
-    }
 
 
 def _view_samples(
