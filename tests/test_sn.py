@@ -217,7 +217,7 @@ def test_yolo_identity_covers_weights_confidence_and_the_papers_preset_builds_it
     image = skdata.astronaut()[:96, :128].copy()
     first({"name": "a", "height": 96, "width": 128, "image": image})  # the identity does not change once it has run
     assert _sn_identity(first) == a
-    assert a["masks"]["model"] == "yolov8n-seg.yaml" and a["masks"]["classes"] == {"person": 0}
+    assert a["masker"]["model"] == "yolov8n-seg.yaml" and a["masker"]["classes"] == {"person": 0}
     assert a == _sn_identity(seg(0))
     assert a != _sn_identity(seg(1))  # other weights
     assert a != _sn_identity(seg(0, confidence=0.5))
