@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 __all__ = [
+    "COLMAP_PIXEL_OFFSET",
     "SELECTIONS",
     "select_keypoints",
     "nms_mask",
@@ -33,6 +34,9 @@ __all__ = [
     "on_mask_fraction",
     "kept_fraction",
 ]
+
+#: semavoid puts pixel centres at integers, COLMAP at half integers: a COLMAP coordinate is a semavoid one plus this.
+COLMAP_PIXEL_OFFSET = 0.5
 
 Selection = Literal["nms", "dedode"]
 #: The keypoint rankings :func:`select_keypoints` knows.

@@ -14,8 +14,9 @@ scale it marginalises over), so the same value does not give the same inliers ac
 
 Pixel convention: keypoints and ``K`` put the centre of pixel ``(i, j)`` at ``(i, j)``, as every
 :class:`~semavoid.features.FeatureMethod`. COLMAP puts it at ``(i + 0.5, j + 0.5)``, so the COLMAP camera gets the
-shifted principal point and the keypoints the same shift (:data:`COLMAP_CENTRE`); OpenCV and PoseLib apply ``K`` as
-given. A homography estimated from point pairs alone is in the frame of its points, so none is shifted there.
+shifted principal point and the keypoints the same shift (:data:`~semavoid.keypoints.COLMAP_PIXEL_OFFSET`);
+OpenCV and PoseLib apply ``K`` as given. A homography estimated from point pairs alone is in the frame of its
+points, so none is shifted there.
 """
 
 from __future__ import annotations
@@ -27,12 +28,11 @@ import cv2
 import numpy as np
 
 from ..config.choices import Choice
+from ..keypoints import COLMAP_PIXEL_OFFSET
 from ..utils import require
 
-__all__ = ["Estimator", "COLMAP_CENTRE", "require_estimator", "estimate_relative_pose", "estimate_homography"]
+__all__ = ["Estimator", "require_estimator", "estimate_relative_pose", "estimate_homography"]
 
-#: COLMAP's coordinate of the centre of pixel 0 (``semavoid.maps.colmap.COLMAP_PIXEL_OFFSET``, the maps' copy).
-COLMAP_CENTRE = 0.5
 
 Pose = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -129,9 +129,9 @@ def _pose_pycolmap(kp0, kp1, K0, K1, threshold: float, confidence: float, max_it
     pycolmap = require("pycolmap", "estimator=pycolmap")
     opts = _colmap_options(threshold, confidence, max_iters)
     # COLMAP's convention for both K and the keypoints (the shift cancels in E, but each half alone would not)
-    params = [[K[0, 0], K[1, 1], K[0, 2] + COLMAP_CENTRE, K[1, 2] + COLMAP_CENTRE] for K in (K0, K1)]
+    params = [[K[0, 0], K[1, 1], K[0, 2] + COLMAP_PIXEL_OFFSET, K[1, 2] + COLMAP_PIXEL_OFFSET] for K in (K0, K1)]
     cams = [pycolmap.Camera(model="PINHOLE", width=0, height=0, params=p) for p in params]
-    res = pycolmap.estimate_essential_matrix(kp0 + COLMAP_CENTRE, kp1 + COLMAP_CENTRE, *cams, opts)
+    res = pycolmap.estimate_essential_matrix(kp0 + COLMAP_PIXEL_OFFSET, kp1 + COLMAP_PIXEL_OFFSET, *cams, opts)
     if res is None:
         return None
     pose = res["cam2_from_cam1"]

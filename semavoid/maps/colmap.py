@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, DataError
+from ..keypoints import COLMAP_PIXEL_OFFSET
 from ..utils import require
 
 log = logging.getLogger("semavoid.maps")
@@ -25,8 +26,6 @@ __all__ = [
     "run_mapper", "camera_mode",
 ]  # fmt: skip
 
-# COLMAP pixel = semavoid pixel + 0.5
-COLMAP_PIXEL_OFFSET = 0.5
 CAMERA_MODES = ("auto", "single", "per_folder", "per_image")
 MAPPERS = ("incremental", "global")
 
