@@ -3,6 +3,7 @@ naming that extra (not after a training)."""
 
 from __future__ import annotations
 
+import ast
 import os
 import re
 import subprocess
@@ -64,3 +65,49 @@ def test_demo_shared_without_scikit_image_fails_at_start_up(tmp_path):
         'pip install "semavoid[matching]"\n'
     )
     assert not (tmp_path / "run" / "checkpoints").exists()  # nothing was trained
+
+
+def _hide(monkeypatch, *names: str) -> None:
+    for name in names:  # None in sys.modules: the import fails, as if the package were not installed
+        monkeypatch.setitem(sys.modules, name, None)
+
+
+def test_each_optional_import_names_its_extra(monkeypatch):
+    from semavoid.eval.summary.matching_check import skimage_photo
+    from semavoid.maps.colmap import require_pycolmap
+    from semavoid.masks.yolo import load_yolo
+    from semavoid.privacy.probes import check_probes
+
+    _hide(monkeypatch, "ultralytics", "pycolmap", "skimage", "skimage.data")
+    seg = r'needs ultralytics: pip install "semavoid\[seg\]"$'
+    with pytest.raises(MissingResourceError, match=r"^backend=ultralytics \(the YOLO masks\) " + seg):
+        load_yolo("yolov8n-seg.yaml", "segment")
+    with pytest.raises(MissingResourceError, match=r"^the yolo probe " + seg):
+        check_probes(["yolo"], "yolov8x.pt")
+    with pytest.raises(MissingResourceError, match=r'needs pycolmap: pip install "semavoid\[maps\]"$'):
+        require_pycolmap()
+    with pytest.raises(MissingResourceError, match=r'needs scikit-image: pip install "semavoid\[matching\]"$'):
+        skimage_photo("camera")
+
+
+def test_no_optional_package_is_imported_around_require():
+    """Every import of an optional package in semavoid/ goes through :func:`require` (or is for type checking only)."""
+
+    def optional(name: str | None) -> bool:
+        return bool(name) and any(name == k or name.startswith(f"{k}.") for k in OPTIONAL)
+
+    offenders = []
+    for path in sorted((ROOT / "semavoid").rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        typing_only = {
+            id(n)
+            for node in ast.walk(tree)
+            if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING"
+            for n in ast.walk(node)
+        }
+        for node in ast.walk(tree):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            names += [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+            if id(node) not in typing_only and any(optional(n) for n in names):
+                offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+    assert not offenders

@@ -17,6 +17,7 @@ from torch import nn
 from .._torchvision import compiled_ops_missing, guard_import
 from ..errors import DataError, MissingResourceError
 from ..io.weights import state_sha1
+from ..utils import require
 
 __all__ = ["YoloSegmenter", "ensure_torchvision", "load_yolo"]
 
@@ -48,11 +49,7 @@ def ensure_torchvision(cpu_nms_fallback: bool = False) -> str:
         return "native"
     if not cpu_nms_fallback:
         raise MissingResourceError(TORCHVISION_FIX)
-    try:
-        from ultralytics.utils.nms import TorchNMS
-    except ImportError:
-        raise MissingResourceError("cpu_nms_fallback needs ultralytics >= 8.3.190 (its TorchNMS)") from None
-
+    TorchNMS = require("ultralytics.utils.nms", "cpu_nms_fallback (TorchNMS, ultralytics >= 8.3.190)").TorchNMS
     if torchvision.ops.nms is not TorchNMS.nms:
         log.warning("torchvision's compiled ops are unavailable: YOLO's NMS runs ultralytics' pure-torch TorchNMS")
         torchvision.ops.nms = TorchNMS.nms
@@ -60,9 +57,8 @@ def ensure_torchvision(cpu_nms_fallback: bool = False) -> str:
 
 
 def _coco_names() -> dict[int, str]:
-    from ultralytics.utils import ROOT, YAML
-
-    return {int(k): str(v) for k, v in YAML.load(ROOT / "cfg" / "datasets" / "coco.yaml")["names"].items()}
+    u = require("ultralytics.utils", "COCO's class names")
+    return {int(k): str(v) for k, v in u.YAML.load(u.ROOT / "cfg" / "datasets" / "coco.yaml")["names"].items()}
 
 
 def load_yolo(model: str, task: str, cpu_nms_fallback: bool = False) -> tuple[Any, dict[str, int], bool]:
@@ -75,10 +71,7 @@ def load_yolo(model: str, task: str, cpu_nms_fallback: bool = False) -> tuple[An
         task: ``"segment"`` or ``"detect"``.
         cpu_nms_fallback: see :func:`ensure_torchvision`.
     """
-    try:
-        from ultralytics import YOLO
-    except ImportError:
-        raise MissingResourceError('the ultralytics back-end needs: pip install "semavoid[seg]"') from None
+    YOLO = require("ultralytics", "backend=ultralytics (the YOLO masks)").YOLO
     untrained = model.endswith((".yaml", ".yml"))
     if (os.sep in model or model.startswith(".")) and not os.path.isfile(model):
         raise MissingResourceError(f"ultralytics {'architecture' if untrained else 'weights'} file {model} not found")

@@ -8,7 +8,8 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from ..errors import ConfigError, MissingResourceError
+from ..errors import ConfigError
+from ..utils import require
 
 __all__ = ["mask_boxes", "box_iou", "person_detection_probe", "check_probes", "YoloPersons"]
 
@@ -23,10 +24,7 @@ def check_probes(probes: Sequence[str], yolo_weights: str, source: str = "synthe
     if "reid" in probes and source != "prw":
         raise ConfigError("the reid probe needs identities: benchmark.source=prw with benchmark.prw_root=<PRW folder>")
     if "yolo" in probes:
-        try:
-            import ultralytics  # noqa: F401
-        except ImportError:
-            raise MissingResourceError('the yolo probe needs ultralytics: pip install "semavoid[seg]"') from None
+        require("ultralytics", "the yolo probe")
         if not yolo_weights:
             raise ConfigError("the yolo probe needs benchmark.yolo_weights=<yolov8 detection weights, e.g. yolov8x.pt>")
 

@@ -26,6 +26,7 @@ from ...errors import ConfigError, MissingResourceError
 from ...features import FeatureMethod, Features, PlainExtractor
 from ...features.dense import DetectorFeatures
 from ...identity import Identified
+from ...utils import require
 from ..core.cache import FeatureCache
 
 log = logging.getLogger("semavoid")
@@ -57,14 +58,13 @@ def skimage_photo(name: str) -> np.ndarray:
     """
     if name not in PHOTOS:
         raise ConfigError(f"summary.matching.photos: {name!r} is not a photo of skimage.data; choose from {PHOTOS}")
+    data = require("skimage.data", "summary.matching (summary.matching=null leaves the matching figures out)")
     try:
-        from skimage import data
-
         photo = getattr(data, name)()
-    except ImportError as exc:  # no scikit-image, or a photo it would download (it asks for pooch)
+    except ImportError as exc:  # a photo this version would download (it asks for pooch)
         raise MissingResourceError(
             f"summary.matching needs scikit-image's photo {name!r} ({exc.__class__.__name__}: {str(exc)[:80]}): "
-            "pip install scikit-image, or summary.matching=null to leave the matching figures out"
+            "pip install pooch, or summary.matching=null to leave the matching figures out"
         ) from None
     photo = np.asarray(photo[0] if isinstance(photo, tuple) else photo)  # stereo pairs: the left image
     photo = photo.astype(np.uint8) * 255 if photo.dtype == bool else photo.astype(np.uint8)
