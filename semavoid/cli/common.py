@@ -4,15 +4,26 @@ the config helpers)."""
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import Any, TypeVar
 
+from hydra.errors import ConfigCompositionException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigAttributeError, ConfigKeyError
 
 from ..config import instantiate_config
 from ..errors import ConfigError, SemavoidError
 from ..utils import ensure_writable
 
-__all__ = ["ensure_writable", "instantiate_config", "one_line", "options", "report_and_exit"]
+__all__ = [
+    "composition_error",
+    "ensure_writable",
+    "instantiate_config",
+    "one_line",
+    "options",
+    "report_and_exit",
+    "run_app",
+]
 
 T = TypeVar("T")
 
@@ -42,3 +53,43 @@ def options(cfg: DictConfig, schema: type[T], example: str) -> T:
     if not isinstance(obj, schema):
         raise TypeError(f"the config was not composed on {schema.__name__}")
     return obj
+
+
+def composition_error(exc: BaseException | None) -> str | None:
+    """One line for a config Hydra could not compose: the unknown key and the valid keys of its section, or the
+    group option that does not exist and the group's options; None for any other error.
+
+    >>> composition_error(MissingConfigException("...", "loss/papr", ["paper", "avoid_mass"]))
+    'loss=papr: loss has no option papr; options: [avoid_mass, paper]'
+    """
+    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and exc.options is not None:
+        group, _, name = exc.missing_cfg_file.rpartition("/")
+        return f"{group}={name}: {group} has no option {name}; options: [{', '.join(sorted(exc.options))}]"
+    cause = exc.__cause__ if isinstance(exc, ConfigCompositionException) else None
+    section = getattr(cause, "parent_node", None)
+    if not isinstance(cause, ConfigKeyError | ConfigAttributeError) or not isinstance(section, DictConfig):
+        return None
+    key = str(cause.full_key or cause.key)
+    where = key.rpartition(".")[0]
+    valid = ", ".join(sorted(str(k) for k in section if where or k != "hydra"))  # the hydra section is Hydra's
+    return f"unknown key {key}; valid {f'keys of {where}' if where else 'top-level keys'}: [{valid}]"
+
+
+def run_app(prog: str, app: Callable[[], Any]) -> None:
+    """Run the ``@hydra.main`` function ``app``. When Hydra cannot compose the config (a typo in an override or a
+    file), its report ends with ``<prog>: error:`` and :func:`composition_error`'s line (the exit status stays
+    Hydra's 1).
+
+    Hydra prints its own report and exits with 1 before the command's code runs; the error it reported is the
+    context of that exit (with ``HYDRA_FULL_ERROR=1`` it is raised instead, after the line).
+    """
+    try:
+        app()
+    except ConfigCompositionException as exc:
+        if line := composition_error(exc):
+            print(f"{prog}: error: {line}", file=sys.stderr)
+        raise
+    except SystemExit as exc:
+        if exc.code == 1 and (line := composition_error(exc.__context__)):
+            print(f"{prog}: error: {line}", file=sys.stderr)
+        raise

@@ -14,7 +14,7 @@ from ..errors import ConfigError, SemavoidError
 from ..features.dense import DetectorFeatures
 from ..inference import DetectionReport, detect_folder, list_images
 from ..masks.base import build_mask_source
-from .common import report_and_exit
+from .common import report_and_exit, run_app
 
 log = logging.getLogger("semavoid")
 
@@ -89,7 +89,7 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    _hydra_main()
+    run_app("semavoid-detect", _hydra_main)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from omegaconf import DictConfig
 
 from ..errors import SemavoidError
 from ..pipelines.evaluate import evaluate
-from .common import report_and_exit
+from .common import report_and_exit, run_app
 
 __all__ = ["evaluate", "main"]
 
@@ -26,7 +26,7 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    _hydra_main()
+    run_app("semavoid-eval", _hydra_main)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from ..detectors.loading import load_detector
 from ..errors import SemavoidError
 from ..io.weights import read_weight_file
 from ..utils import require
-from .common import ensure_writable, options, report_and_exit
+from .common import ensure_writable, options, report_and_exit, run_app
 
 __all__ = ["ExportConfig", "export", "main"]
 
@@ -89,7 +89,7 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    _hydra_main()
+    run_app(PROG, _hydra_main)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from omegaconf import DictConfig
 from ..detectors import load_detector
 from ..errors import ConfigError, MissingResourceError, SemavoidError
 from ..eval.footage import comparison_frame, held_out_frames, photo_report, run_teacher, write_animation
-from .common import options, report_and_exit
+from .common import options, report_and_exit, run_app
 
 __all__ = ["FootageConfig", "footage", "main"]
 
@@ -84,7 +84,7 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    _hydra_main()
+    run_app(PROG, _hydra_main)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from omegaconf import DictConfig
 from ..errors import ConfigError, DataError, SemavoidError
 from ..pipelines.map import make_map
 from ..utils import require
-from .common import report_and_exit
+from .common import report_and_exit, run_app
 
 __all__ = ["main"]
 
@@ -35,7 +35,7 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    _hydra_main()
+    run_app("semavoid-map", _hydra_main)
 
 
 if __name__ == "__main__":

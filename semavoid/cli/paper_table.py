@@ -16,7 +16,7 @@ from omegaconf import DictConfig
 
 from ..errors import ConfigError, SemavoidError
 from ..eval.paper.report import paper_table, read_results, table_names
-from .common import options, report_and_exit
+from .common import options, report_and_exit, run_app
 
 __all__ = ["PaperTableConfig", "print_table", "main"]
 
@@ -74,7 +74,7 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    _hydra_main()
+    run_app(PROG, _hydra_main)
 
 
 if __name__ == "__main__":
