@@ -50,6 +50,7 @@ def test_every_recipe_composes_and_validates(recipe, tmp_path):
     # every value the recipe file sets is in the composed config (not overridden by a default composed after it)
     own = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / f"{recipe}.yaml"), resolve=False)
     own.pop("defaults", None)
+    own.pop("hydra", None)  # Hydra's own settings (demo_shared's sweep), not in the composed job config
     composed = OmegaConf.to_container(cfg, resolve=False)
     for key, value in _leaves(own):
         node = composed
@@ -228,3 +229,23 @@ def test_ci_runs_the_readme_test_command():
     ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
     assert f"```bash\n{ci}\n```" in readme and "pytest" in ci
     assert "```bash\npip install torch==2.13.0 -e . && semavoid +recipe=demo\n```" in readme
+
+
+@pytest.mark.parametrize(
+    ("exe", "args", "line", "keys"),
+    [
+        ("semavoid", ["loss.kl_weigth=1", "trainer.max_steps=1"], "unknown key loss.kl_weigth; valid keys of loss: [",
+         ["mass_weight", "preserve_weight", "descriptor_weight"]),
+        ("semavoid", ["+recipe=demo", "losss=paper"], "unknown key losss; valid top-level keys: [",
+         ["loss", "trainer", "augment", "seed"]),
+        ("semavoid", ["loss=papr"], "loss=papr: loss has no option papr; options: [", ["avoid_mass", "paper"]),
+        ("semavoid-eval", ["fetures=sift"], "unknown key fetures; valid top-level keys: [", ["features", "matcher"]),
+    ],
+)  # fmt: skip
+def test_a_config_typo_ends_with_the_valid_keys_or_options(tmp_path, exe, args, line, keys):
+    res = run_cli([*args, f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path, exe=exe)
+    last = res.stderr.strip().splitlines()[-1]
+    assert res.returncode == 1 and last.startswith(f"{exe}: error: {line}"), res.stderr
+    listed = last.split("[", 1)[1].rstrip("]").split(", ")
+    assert set(keys) <= set(listed) and "hydra" not in listed  # the hydra section is Hydra's, not the command's
+    assert not (tmp_path / "run" / "checkpoints").exists()

@@ -149,8 +149,8 @@ def test_a_typo_in_a_recipe_file_fails_while_composing(tmp_path):
 
 @pytest.mark.parametrize("recipe", RECIPES)
 def test_every_recipe_composes_and_parses(recipe, tmp_path):
-    plan = parse_train_config(compose_config([f"+recipe={recipe}"], str(tmp_path)))
-    assert isinstance(plan.run, TrainConfig) and plan.run.task_name == recipe
+    run = parse_train_config(compose_config([f"+recipe={recipe}"], str(tmp_path)))
+    assert isinstance(run, TrainConfig) and run.task_name == recipe
 
 
 @pytest.mark.parametrize("group", ["loss", "optim", "student"])

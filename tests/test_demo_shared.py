@@ -12,6 +12,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 from kornia.feature import DenseSIFTDescriptor
+from omegaconf import OmegaConf
 
 from semavoid.config import MatchingCheckConfig, parse_train_config
 from semavoid.data import synthetic_datamodule
@@ -178,19 +179,14 @@ def test_matching_figures_separate_real_descriptors_from_noise(tmp_path):
     assert got["noise_cross_mma@3"] < 0.2 and got["noise_cross_mha@3"] == 0.0
 
 
-def test_ablation_overrides_output_and_renamed_figures(tmp_path):
-    cfg = compose_config(["+recipe=demo_shared"], str(tmp_path))
-    runs = parse_train_config(cfg).ablations
-    assert list(runs) == ["naive"]
-    naive = runs["naive"]
-    assert naive.student.trainable == "all" and naive.loss.descriptor_weight == 0.0 and not naive.ablations
-    assert naive.paths.output_dir == f"{tmp_path}/naive" and cfg.loss.descriptor_weight == 1.0  # the main run's λ
-    bad = compose_config(["+recipe=demo_shared", 'ablations.naive=["loss.descriptor_wieght=0"]'], str(tmp_path))
-    with pytest.raises(ConfigError, match="ablations.naive: 'loss.descriptor_wieght=0'"):
-        parse_train_config(bad)
-    bad = compose_config(["+recipe=demo_shared", 'ablations.naive=["student.trainable=some"]'], str(tmp_path))
-    with pytest.raises(ConfigError, match="ablations.naive: student.trainable"):
-        parse_train_config(bad)
+def test_the_naive_ablation_is_a_config_group_choice_the_recipe_sweeps(tmp_path):
+    main = compose_config(["+recipe=demo_shared"], str(tmp_path))
+    naive = compose_config(["+recipe=demo_shared", "ablation=naive"], str(tmp_path))
+    assert main.loss.descriptor_weight == 1.0 and naive.loss.descriptor_weight == 0.0  # λ of each
+    assert naive.student.trainable == "all"
+    parse_train_config(naive)
+    recipe = OmegaConf.load(ROOT / "semavoid" / "conf" / "recipe" / "demo_shared.yaml").hydra
+    assert recipe.mode == "MULTIRUN" and recipe.sweeper.params.ablation == "none,naive"
     summary = {"teacher_on_mask": 0.3, "student_on_mask": 0.01, "kept_unmasked": 0.9, "reduction": 30.0,
                "teacher_mma@3": 0.8, "student_mma@3": 0.5, "student_cross_mha@3": 0.4, "k": 64}  # fmt: skip
     assert ablation_figures("naive", summary) == {
@@ -223,9 +219,9 @@ def test_demo_shared_recipe_end_to_end_writes_the_matching_and_naive_figures(tmp
     small = [
         "summary.matching.photos=[astronaut]", "summary.matching.size=[96,64]", "summary.matching.max_keypoints=64",
     ]  # fmt: skip
-    res = run_cli(["+recipe=demo_shared", *TINY_TRAIN, *small, f"hydra.run.dir={out}", "seed=3"], cwd=tmp_path)
+    res = run_cli(["+recipe=demo_shared", *TINY_TRAIN, *small, f"hydra.sweep.dir={out}", "seed=3"], cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())  # the sweep's, written at its end
     for key in ("teacher_mma@3", "student_mma@3", "teacher_mha@3", "student_mha@3", "naive_mma@3", "naive_mha@3",
                 "student_cross_mma@3", "student_cross_mha@3", "naive_cross_mma@3", "naive_cross_mha@3",
                 "naive_on_mask", "naive_kept_unmasked", "student_on_mask", "kept_unmasked"):  # fmt: skip
@@ -236,6 +232,8 @@ def test_demo_shared_recipe_end_to_end_writes_the_matching_and_naive_figures(tmp
     ]
     naive = json.loads((out / "naive" / "summary.json").read_text())
     assert naive["student_mma@3"] == summary["naive_mma@3"] and naive["teacher_mma@3"] == summary["teacher_mma@3"]
-    assert (out / "student.pt").is_file() and (out / "naive" / "student.pt").is_file()
-    assert (out / "matching_photos" / "v_astronaut" / "6.ppm").is_file()
+    assert json.loads((out / "none" / "summary.json").read_text())["student_mma@3"] == summary["student_mma@3"]
+    assert (out / "none" / "student.pt").is_file() and (out / "naive" / "student.pt").is_file()
+    assert (out / "none" / "matching_photos" / "v_astronaut" / "6.ppm").is_file()
+    assert "| naive |" in (out / "ablations.md").read_text()
     assert "naive" in res.stdout and "mma@3" in res.stdout

@@ -8,12 +8,14 @@ import logging
 import sys
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from ..errors import SemavoidError
+from ..pipelines.ablations import MAIN, check_ablation
 from ..pipelines.train import train
 from ..utils import require
-from .common import report_and_exit
+from .common import report_and_exit, run_app
 
 log = logging.getLogger("semavoid")
 
@@ -33,6 +35,8 @@ def require_extras(cfg: DictConfig) -> None:
 def _hydra_main(cfg: DictConfig) -> float | None:
     try:
         require_extras(cfg)
+        runtime = HydraConfig.get().runtime
+        check_ablation(cfg, runtime.choices.get("ablation") or MAIN, runtime.config_sources)
         summary = train(cfg)
     except SemavoidError as exc:
         report_and_exit("semavoid", exc)
@@ -49,7 +53,7 @@ def main() -> None:
         del sys.argv[1]
         export_main()
         return
-    _hydra_main()
+    run_app("semavoid", _hydra_main)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 them (:mod:`.parse`)."""
 
 from .choices import Choice, DescriptorDistance, MassForm, NonfiniteTeacher, StudentInit, Trainable
-from .parse import TrainPlan, check_target_kwargs, instantiate_config, parse_section, parse_train_config
+from .parse import check_target_kwargs, instantiate_config, parse_section, parse_train_config
 from .sections import (
     LossConfig,
     MatchingCheckConfig,
@@ -17,7 +17,6 @@ from .sections import (
 )
 
 __all__ = [
-    "TrainPlan",
     "check_target_kwargs",
     "instantiate_config",
     "parse_section",

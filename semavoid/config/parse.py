@@ -1,20 +1,19 @@
 """From a composed config to typed, checked objects, once, where a command starts.
 
-:func:`parse_train_config` turns the ``semavoid`` config (and each of its ablations) into
-:class:`~semavoid.config.sections.TrainConfig` objects; :func:`parse_section` is the one merge of a mapping into a
-dataclass schema, also used by the evaluation registries and ``semavoid export``. Sections built by ``_target_``
-(``data``, callbacks, the logger, ``augment``, the trainer) are checked against their constructor's signature.
+:func:`parse_train_config` turns the ``semavoid`` config into a :class:`~semavoid.config.sections.TrainConfig`;
+:func:`parse_section` is the one merge of a mapping into a dataclass schema, also used by the evaluation registries
+and ``semavoid export``. Sections built by ``_target_`` (``data``, callbacks, the logger, ``augment``, the trainer)
+are checked against their constructor's signature.
 """
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import fields, is_dataclass
 from typing import Any, TypeVar
 
 from hydra.utils import get_method, instantiate
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from ..errors import ConfigError, SemavoidError
@@ -22,7 +21,6 @@ from ..utils import check_kwargs
 from .sections import TrainConfig
 
 __all__ = [
-    "TrainPlan",
     "parse_section",
     "parse_train_config",
     "check_target_kwargs",
@@ -63,27 +61,13 @@ def parse_section(schema: type[T], conf: Any, what: str) -> T:
         raise ConfigError(f"invalid {what} config: {_omegaconf_problem(exc)}") from None
 
 
-@dataclass(frozen=True)
-class TrainPlan:
-    """A checked training command: the run, then each ablation (:attr:`TrainConfig.ablations`) by name."""
-
-    run: TrainConfig
-    ablations: dict[str, TrainConfig]
-
-
-def parse_train_config(cfg: DictConfig) -> TrainPlan:
-    """The composed ``semavoid`` config and its ablations as typed objects, every section checked.
+def parse_train_config(cfg: DictConfig) -> TrainConfig:
+    """The composed ``semavoid`` config as a typed object, every section checked.
 
     Raises:
-        ConfigError: naming the bad key (``ablations.<name>: ...`` for one of an ablation), before anything is built.
+        ConfigError: naming the bad key, before anything is built.
     """
-    plan = TrainPlan(_parse_run(cfg), {})
-    for name, ablation in _ablation_configs(cfg).items():  # a bad ablation fails now, not after the main training
-        try:
-            plan.ablations[name] = _parse_run(ablation)
-        except ConfigError as exc:
-            raise ConfigError(f"ablations.{name}: {exc}") from None
-    return plan
+    return _parse_run(cfg)
 
 
 def _parse_run(cfg: DictConfig) -> TrainConfig:
@@ -124,30 +108,3 @@ def instantiate_config(node: Any) -> Any:
         if cause is not None:
             raise cause from None
         raise
-
-
-_UNSET = object()
-
-
-def _ablation_configs(cfg: DictConfig) -> dict[str, DictConfig]:
-    """The run of each entry of ``ablations`` (``{name: [key=value, ...]}``, values parsed as YAML): ``cfg`` with
-    those overrides of existing keys, writing into ``<paths.output_dir>/<name>``, without ablations of its own.
-
-    Raises:
-        ConfigError: an override that is no ``key=value`` of a key the config has, or a value the key refuses.
-    """
-    out = {}
-    for name, overrides in (cfg.get("ablations") or {}).items():
-        run = copy.deepcopy(cfg)
-        with open_dict(run):
-            run.ablations, run.paths.output_dir = None, f"{cfg.paths.output_dir}/{name}"
-        for override in overrides:
-            key, eq, _ = str(override).partition("=")
-            if not eq or OmegaConf.select(run, key, default=_UNSET) is _UNSET:
-                raise ConfigError(f"ablations.{name}: {override!r} is not a key=value override of an existing key")
-            try:
-                OmegaConf.update(run, key, OmegaConf.select(OmegaConf.from_dotlist([str(override)]), key), merge=False)
-            except OmegaConfBaseException as exc:
-                raise ConfigError(f"ablations.{name}: {_omegaconf_problem(exc)}") from None
-        out[str(name)] = run
-    return out

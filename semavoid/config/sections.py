@@ -242,8 +242,6 @@ class TrainConfig:
         ckpt_path: resume from this checkpoint, or ``last`` = ``<output_dir>/checkpoints/last.ckpt``.
         export_student: write ``student.pt`` (with ``student.json``) from the best checkpoint.
         save_teacher: keep the frozen teacher's weights in checkpoints too.
-        ablations: ``{name: [key=value, ...]}``: runs trained after this one into ``<output_dir>/<name>``, their
-            student figures added to ``summary.json``.
     """
 
     data: Any
@@ -263,7 +261,6 @@ class TrainConfig:
     ckpt_path: str | None = None
     export_student: bool = True
     save_teacher: bool = False
-    ablations: dict[str, list[str]] | None = None
 
 
 def plain(section: Any) -> dict[str, Any]:

@@ -26,7 +26,6 @@ from ..eval.summary.held_out import format_summary, write_summary
 from ..eval.summary.matching_check import format_matching, matching_summary
 from ..io.weights import extract_state_dict, read_state_dict, refusal_reason, spec_sidecar
 from ..utils import ensure_writable
-from .ablations import run_ablations
 
 log = logging.getLogger("semavoid")
 
@@ -143,15 +142,12 @@ def _export(module: DistillationModule, student_spec: dict[str, Any], out_dir: P
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Run one training from a composed config and return the held-out summary (``{}`` on non-zero DDP ranks).
 
-    The config, ablations included, is parsed and checked first (:func:`~semavoid.config.parse_train_config`).
-    The student that is exported (``student.pt``) and summarised is the best checkpoint by validation KL. With
-    ``summary.matching`` the summary adds the teacher's and the student's matching figures; with ``ablations``
-    each ablation is trained afterwards into its sub-folder and its figures join the summary
-    (:func:`~semavoid.pipelines.ablations.run_ablations`).
+    The config is parsed and checked first (:func:`~semavoid.config.parse_train_config`). The student that is
+    exported (``student.pt``) and summarised is the best checkpoint by validation KL. With ``summary.matching`` the
+    summary adds the teacher's and the student's matching figures. Ablations are runs of their own, swept with
+    ``-m ... ablation=none,NAME`` (:mod:`semavoid.pipelines.ablations` writes their table).
     """
-    plan = parse_train_config(cfg)
-    summary = _train(plan.run)
-    return run_ablations(plan, summary, Path(plan.run.paths.output_dir), _train)
+    return _train(parse_train_config(cfg))
 
 
 def _train(cfg: TrainConfig) -> dict[str, Any]:

@@ -2,9 +2,11 @@
 # The shared-backbone demo: the shipped tiny_shared teacher (one encoder, a keypoint head, a descriptor head) is
 # self-distilled to avoid `person` on the synthetic scenes while its descriptors keep matching: the paper's masked
 # KL plus descriptor preservation (loss=preserve_descriptors: 1 x (1 - cos) to the teacher's dense descriptors off
-# the mask). The same run then trains the naive ablation (descriptor weight 0, every parameter trained) and
-# measures both, and the teacher, on an HPatches-layout set written from scikit-image photos. No downloads; about
-# 10 minutes on 2 CPU cores. `data.avoid=[car]` switches the class; `ablations=null` skips the naive run.
+# the mask). The command is a sweep over ablation=none,naive: the run, then the naive ablation (ablation/naive.yaml:
+# descriptor weight 0, every parameter trained), each measured with the teacher on an HPatches-layout set written
+# from scikit-image photos, their table in <sweep dir>/ablations.md. No downloads; about 10 minutes on 2 CPU cores.
+# `data.avoid=[car]` switches the class; `ablation=none` sweeps the main run alone, `hydra.mode=RUN` runs it as a
+# plain run in hydra.run.dir.
 defaults:
   - override /teacher: demo_shared
   - override /student: copy_of_teacher
@@ -14,8 +16,6 @@ task_name: demo_shared
 student:
   # trainable=detection_head (encoder and descriptors bit-identical) avoids less on this tiny keypoint head
   trainable: all
-loss:
-  descriptor_weight: 1.0
 optim:
   lr: 1.0e-3
   warmup_steps: 50
@@ -36,6 +36,10 @@ summary:
     max_keypoints: 1024
     nms: 3
     thresholds: [3.0]
-ablations:
-  # what descriptor preservation is measured against: the whole network trained on the keypoint loss alone
-  naive: [loss.descriptor_weight=0.0, student.trainable=all]
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      ablation: none,naive
+  sweep:
+    subdir: ${hydra.runtime.choices.ablation}  # <sweep dir>/none (the main run), <sweep dir>/naive
