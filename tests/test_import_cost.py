@@ -13,6 +13,7 @@ import pytest
 # modules a training run does not use unless its config names them (not kornia.feature.lightglue: ``import kornia``
 # loads it, and the detectors need kornia)
 NOT_FOR_TRAINING = (
+    "semavoid.pipelines.evaluate",
     "semavoid.eval.avoidance.benchmark",
     "semavoid.eval.hpatches.benchmark",
     "semavoid.eval.relpose.benchmark",
@@ -48,6 +49,19 @@ def _loaded_after_import(module: str) -> list[str]:
 @pytest.mark.parametrize("module", ["semavoid.pipelines.train", "semavoid.cli.train"])
 def test_training_entry_point_loads_no_benchmark(module):
     assert _loaded_after_import(module) == []
+
+
+def test_the_pipelines_names_are_the_functions_however_imported():
+    """``semavoid.pipelines`` loads each pipeline on first use, and ``train``/``evaluate`` stay the functions after
+    their modules were imported directly (which sets a submodule as its package's attribute)."""
+    code = (
+        "import sys, semavoid, semavoid.pipelines.train, semavoid.pipelines.evaluate; "
+        "from semavoid import pipelines; from semavoid.pipelines import evaluate, train; "
+        "print(all(callable(f) and f.__module__ == 'semavoid.pipelines.' + f.__name__ for f in "
+        "(train, evaluate, pipelines.train, pipelines.evaluate, semavoid.train, semavoid.evaluate)))"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and res.stdout.split() == ["True"], res.stderr[-2000:]
 
 
 def test_benchmarks_register_on_first_lookup():
