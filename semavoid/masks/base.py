@@ -56,8 +56,9 @@ def pixel_of(keypoints: np.ndarray, height: int, width: int) -> tuple[np.ndarray
 
 def on_mask(keypoints: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Bool ``(N,)``: which keypoints ``(N,2)`` x,y fall on ``mask`` ``(H,W)`` (at their nearest pixel)."""
-    x, y = pixel_of(keypoints, *mask.shape[:2])
-    return np.asarray(mask, bool)[y, x]
+    grid = np.asarray(mask, bool)  # once: its shape and its pixels come from the same array
+    x, y = pixel_of(keypoints, *grid.shape[:2])
+    return grid[y, x]
 
 
 class MaskSource(Identified, ABC):
