@@ -8,6 +8,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from hydra.errors import ConfigCompositionException
 from hydra.utils import instantiate
 from lightning.pytorch import Callback
 from lightning.pytorch.loggers import Logger
@@ -249,3 +250,20 @@ def test_a_config_typo_ends_with_the_valid_keys_or_options(tmp_path, exe, args, 
     listed = last.split("[", 1)[1].rstrip("]").split(", ")
     assert set(keys) <= set(listed) and "hydra" not in listed  # the hydra section is Hydra's, not the command's
     assert not (tmp_path / "run" / "checkpoints").exists()
+
+
+def test_augment_defaults_live_in_one_place_and_its_typos_fail(tmp_path):
+    import inspect
+
+    from semavoid.config import AugmentConfig
+    from semavoid.data.augment import BatchAugment
+
+    assert "augment" not in OmegaConf.load(ROOT / "semavoid" / "conf" / "config.yaml")  # the schema holds them
+    signature = {k: p.default for k, p in inspect.signature(BatchAugment).parameters.items()}
+    assert signature == vars(AugmentConfig())
+    run = parse_train_config(compose_config(["+recipe=demo", "augment.hflip=0.5"], str(tmp_path)))
+    assert run.augment == AugmentConfig(hflip=0.5)
+    with pytest.raises(ConfigCompositionException, match="augment.hflp"):
+        compose_config(["augment.hflp=0.5"], str(tmp_path))
+    with pytest.raises(ConfigError, match=r"augment.vflip is a probability in \[0, 1\], got 2.0"):
+        parse_train_config(compose_config(["augment.vflip=2"], str(tmp_path)))

@@ -19,12 +19,6 @@ defaults:
 paths:
   output_dir: ${hydra:runtime.output_dir}
 
-# On-device training augmentation (kornia); all off, as in the paper.
-augment:
-  hflip: 0.0
-  vflip: 0.0
-  jitter: 0.0
-
 hydra:
   run:
     dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S}

@@ -5,6 +5,7 @@ them (:mod:`.parse`)."""
 from .choices import Choice, DescriptorDistance, MassForm, NonfiniteTeacher, StudentInit, Trainable
 from .parse import check_target_kwargs, instantiate_config, parse_section, parse_train_config
 from .sections import (
+    AugmentConfig,
     LossConfig,
     MatchingCheckConfig,
     MetricsConfig,
@@ -21,6 +22,7 @@ __all__ = [
     "instantiate_config",
     "parse_section",
     "parse_train_config",
+    "AugmentConfig",
     "Choice",
     "DescriptorDistance",
     "LossConfig",

@@ -2,7 +2,7 @@
 
 :func:`parse_train_config` turns the ``semavoid`` config into a :class:`~semavoid.config.sections.TrainConfig`;
 :func:`parse_section` is the one merge of a mapping into a dataclass schema, also used by the evaluation registries
-and ``semavoid export``. Sections built by ``_target_`` (``data``, callbacks, the logger, ``augment``, the trainer)
+and ``semavoid export``. Sections built by ``_target_`` (``data``, callbacks, the logger, the trainer)
 are checked against their constructor's signature.
 """
 
@@ -78,7 +78,6 @@ def _parse_run(cfg: DictConfig) -> TrainConfig:
             check_target_kwargs(f"callbacks.{name}", node)
     if run.logger:
         check_target_kwargs("logger", run.logger)
-    check_target_kwargs("augment", {"_target_": "semavoid.data.augment.BatchAugment", **run.augment})
     from lightning import Trainer
 
     check_kwargs(Trainer, run.trainer, "trainer (lightning.Trainer)", exclude=("callbacks", "logger", "plugins"))

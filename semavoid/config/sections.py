@@ -232,9 +232,33 @@ class StudentConfig:
 
 
 @dataclass
+class AugmentConfig:
+    """``augment``: the on-device training augmentation (:class:`~semavoid.data.augment.BatchAugment`, whose
+    defaults these are); all off, as in the paper.
+
+    Attributes:
+        hflip, vflip, jitter: probability per image of a horizontal flip, a vertical flip, a colour jitter.
+        brightness, contrast, saturation, hue: the colour jitter's ranges (kornia ``ColorJitter``).
+    """
+
+    hflip: float = 0.0
+    vflip: float = 0.0
+    jitter: float = 0.0
+    brightness: float = 0.2
+    contrast: float = 0.2
+    saturation: float = 0.2
+    hue: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("hflip", "vflip", "jitter"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"augment.{name} is a probability in [0, 1], got {getattr(self, name)}")
+
+
+@dataclass
 class TrainConfig:
-    """The whole ``semavoid`` config. ``data``, ``teacher``, ``trainer``, ``callbacks``, ``logger`` and ``augment``
-    come from their groups and are checked against the signature of what they build; the rest is typed here.
+    """The whole ``semavoid`` config. ``data``, ``teacher``, ``trainer``, ``callbacks`` and ``logger`` come from
+    their groups and are checked against the signature of what they build; the rest is typed here.
 
     Attributes:
         seed: seeds Lightning, the data order and the synthetic scenes.
@@ -253,7 +277,7 @@ class TrainConfig:
     trainer: dict[str, Any] = field(default_factory=dict)
     callbacks: dict[str, Any] = field(default_factory=dict)
     logger: Any = None
-    augment: dict[str, Any] = field(default_factory=dict)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
     summary: SummaryConfig = field(default_factory=SummaryConfig)
     paths: PathsConfig = field(default_factory=PathsConfig)
     seed: int = 0

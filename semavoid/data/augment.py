@@ -6,38 +6,45 @@ import kornia.augmentation as K
 import torch
 from torch import Tensor, nn
 
-from ..errors import ConfigError
+from ..config.sections import AugmentConfig
 
 __all__ = ["BatchAugment"]
+
+_DEFAULTS = AugmentConfig()
 
 
 class BatchAugment(nn.Module):
     """Augments a training batch ``{"image": (B,3,H,W), "mask": (B,H,W) bool, ...}`` in place of the loader.
 
     Teacher and student both see the augmented image, so the target moves with it; flips are applied to the mask
-    too. All probabilities default to 0 (no augmentation, as in the paper).
+    too. The arguments and their defaults are :class:`~semavoid.config.AugmentConfig`'s (the ``augment`` section):
+    all probabilities 0 (no augmentation, as in the paper).
 
     Args:
         hflip: probability of a horizontal flip per image.
         vflip: probability of a vertical flip per image.
         jitter: probability of colour jitter per image.
         brightness, contrast, saturation, hue: kornia ``ColorJitter`` ranges.
+
+    Raises:
+        ConfigError: a probability outside [0, 1].
     """
 
     def __init__(
         self,
-        hflip: float = 0.0,
-        vflip: float = 0.0,
-        jitter: float = 0.0,
-        brightness: float = 0.2,
-        contrast: float = 0.2,
-        saturation: float = 0.2,
-        hue: float = 0.05,
+        hflip: float = _DEFAULTS.hflip,
+        vflip: float = _DEFAULTS.vflip,
+        jitter: float = _DEFAULTS.jitter,
+        brightness: float = _DEFAULTS.brightness,
+        contrast: float = _DEFAULTS.contrast,
+        saturation: float = _DEFAULTS.saturation,
+        hue: float = _DEFAULTS.hue,
     ):
         super().__init__()
-        for name, p in (("hflip", hflip), ("vflip", vflip), ("jitter", jitter)):
-            if not 0.0 <= p <= 1.0:
-                raise ConfigError(f"augment.{name} is a probability in [0, 1], got {p}")
+        AugmentConfig(  # its checks: the same for the config section and for Python callers
+            hflip=hflip, vflip=vflip, jitter=jitter, brightness=brightness, contrast=contrast, saturation=saturation,
+            hue=hue,
+        )  # fmt: skip
         self.hflip, self.vflip = float(hflip), float(vflip)
         self.colour = K.ColorJitter(brightness, contrast, saturation, hue, p=jitter) if jitter > 0 else None
 

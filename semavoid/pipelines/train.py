@@ -101,7 +101,7 @@ def _build(cfg: TrainConfig) -> tuple[DistillationModule, Any, dict[str, Any]]:
         loss=cfg.loss,
         optim=cfg.optim,
         student_spec=student_spec,
-        augment=BatchAugment(**cfg.augment),
+        augment=BatchAugment(**vars(cfg.augment)),
         save_teacher=cfg.save_teacher,
         trainable=cfg.student.trainable,
         desc_k=cfg.metrics.k,  # val/desc_cos at the summary's keypoint budget
