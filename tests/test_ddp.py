@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+
 import lightning as L
 import pytest
 import torch
@@ -11,7 +14,7 @@ from semavoid.data import synthetic_datamodule
 from semavoid.detectors import Detector, build_detector
 from semavoid.distill import DistillationModule
 
-from .conftest import cpu_trainer
+from .conftest import TINY_TRAIN, cpu_trainer
 
 
 def validate(module, dm, devices):
@@ -77,3 +80,18 @@ def test_ddp_nan_teacher_on_one_process_skips_the_step_on_every_process(tmp_path
     assert trainer.callback_metrics["train/skipped_steps"] == 3  # the 3 steps ran, none updated the weights
     # ddp_spawn copies rank 0's weights back: unchanged, because rank 0 skipped too
     assert all(torch.equal(before[k], v) for k, v in module.student.state_dict().items())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("strategy", ["ddp", "ddp_spawn"])
+def test_a_ddp_training_run_ends_with_its_overlays_and_summary(tmp_path, strategy):
+    # The whole command on two CPU processes: the overlay callback asks for the log dir (a broadcast) on every
+    # process, and the held-out summary (trainer.test on rank 0 alone) measures the test split once, unpadded.
+    out = tmp_path / strategy
+    cmd = ["semavoid", "+recipe=demo", "trainer=ddp", *TINY_TRAIN, "trainer.devices=2", f"trainer.strategy={strategy}"]
+    cmd += ["trainer.val_check_interval=1", "callbacks.overlays.every_n_validations=1", f"hydra.run.dir={out}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=420)  # a deadlock fails, not hangs
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["num_images"] == 4 and summary["global_step"] == 4  # data.num_test=4
+    assert len(list(out.rglob("overlays/step_*.png"))) == 4  # one a validation, from rank 0

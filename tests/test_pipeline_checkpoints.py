@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import re
 import shutil
 import struct
@@ -13,8 +14,10 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from semavoid.config import instantiate_config
 from semavoid.detectors import build_detector
 from semavoid.errors import DataError
+from semavoid.eval import evaluate_avoidance
 from semavoid.pipelines.train import resume_path, train
 
 from .conftest import TINY_TRAIN, compose_config
@@ -86,6 +89,33 @@ def test_save_teacher_true_puts_the_teachers_weights_in_the_training_checkpoints
         state = torch.load(path, weights_only=True)["state_dict"]
         saved = {k.removeprefix("teacher."): v for k, v in state.items() if k.startswith("teacher.")}
         assert same_tensors(saved, teacher), path.name
+
+
+def test_the_held_out_summary_is_a_lightning_test_of_the_best_checkpoint(diverging_run):
+    # trainer.test logs test/* beside val/* (same logger), and its figures are those of the best weights, not the last
+    out, cfg = diverging_run
+    with open(out / "csv" / "metrics.csv") as f:
+        tested = [r for r in csv.DictReader(f) if r.get("test/kl")]
+    assert len(tested) == 1 and float(tested[0]["test/student_on_mask@8"]) >= 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert float(tested[0]["test/student_on_mask@8"]) == pytest.approx(summary["student_on_mask"], abs=1e-6)
+
+    datamodule = instantiate_config(cfg.data)
+    datamodule.setup("test")
+    teacher = build_detector(OmegaConf.to_container(cfg.teacher, resolve=True))
+    student = build_detector(OmegaConf.to_container(cfg.student.detector, resolve=True), load_weights=False)
+    loader = datamodule.summary_dataloader()
+
+    def on_mask(state) -> float:
+        student.load_state_dict(state)
+        stats = evaluate_avoidance(student.eval(), loader, [8], teacher=teacher.eval(), nms=5, max_batches=1)
+        return stats["student_on_mask@8"]
+
+    (best_path,) = (out / "checkpoints").glob("best-*.ckpt")
+    best = student_tensors(torch.load(best_path, weights_only=True)["state_dict"])
+    last = student_tensors(torch.load(out / "checkpoints" / "last.ckpt", weights_only=True)["state_dict"])
+    assert on_mask(best) == pytest.approx(summary["student_on_mask"], abs=1e-6)
+    assert on_mask(last) != pytest.approx(summary["student_on_mask"], abs=1e-6)  # the test can tell them apart
 
 
 def truncate(path) -> None:

@@ -64,6 +64,11 @@ class KeypointOverlays(L.Callback):
         self.num_validations = 0
         self.last_path: Path | None = None
         self._first: dict[str, Tensor] | None = None
+        self._dir = Path("overlays")  # set in setup(), once the trainer knows its log dir
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        # on every process: trainer.log_dir broadcasts from rank 0, so asking on rank 0 alone leaves it waiting
+        self._dir = Path(trainer.log_dir or trainer.default_root_dir) / "overlays"
 
     def on_validation_batch_end(
         self,
@@ -96,9 +101,8 @@ class KeypointOverlays(L.Callback):
         fig = render_overlays(
             f["image"], f["mask"], f["teacher_logits"], f["student_logits"], self.k, self.nms, self.max_images
         )
-        out_dir = Path(trainer.log_dir or trainer.default_root_dir) / "overlays"
-        out_dir.mkdir(parents=True, exist_ok=True)
-        self.last_path = out_dir / f"step_{trainer.global_step:07d}.png"
+        self._dir.mkdir(parents=True, exist_ok=True)
+        self.last_path = self._dir / f"step_{trainer.global_step:07d}.png"
         cv2.imwrite(str(self.last_path), fig[..., ::-1])
         for logger in trainer.loggers:
             exp = getattr(logger, "experiment", None)

@@ -21,6 +21,7 @@ from .schedule import WarmupPlateau
 from .student import (
     check_descriptor_distillation,
     has_own_descriptors,
+    held_out_outputs,
     init_student_from_teacher,
     keypoint_cosines,
     teacher_and_student_maps,
@@ -109,6 +110,7 @@ class DistillationModule(L.LightningModule):
         self._skip_flag = DeferredFlag()
         self.val_kl = MaskedKLMean()  # the validation KL, summed over processes; it drives checkpoints and the LR
         self.val_loss = MaskedKLMean()  # the training objective on the validation batches (a mean over images)
+        self.test_kl = MaskedKLMean(sync_on_compute=False)  # the held-out KL: its trainer.test runs in one process
 
     @property
     def excluded_images(self) -> int:
@@ -254,6 +256,19 @@ class DistillationModule(L.LightningModule):
         if isinstance(sched, WarmupPlateau):
             sched.report(float(val_kl))  # the plateau bookkeeping is on the host: one copy per validation
             self.log("val/lr_scale", sched.scale)
+
+    def test_step(self, batch: dict, batch_idx: int) -> dict[str, Tensor]:
+        """Both maps for :class:`~semavoid.callbacks.HeldOutSummary` (the held-out summary); logs ``test/kl``."""
+        out = held_out_outputs(self.teacher, self.student, batch)
+        res = masked_kl_per_image(out["teacher_logits"], out["student_logits"], out["mask"])
+        self.test_kl.update(res.kl, res.valid)
+        return out
+
+    def on_test_epoch_start(self) -> None:
+        self.test_kl.reset()
+
+    def on_test_epoch_end(self) -> None:
+        self.log("test/kl", self.test_kl.compute().float())
 
     def configure_optimizers(self) -> dict[str, Any]:
         o = self.optim_cfg

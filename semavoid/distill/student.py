@@ -14,6 +14,7 @@ __all__ = [
     "check_descriptor_distillation",
     "descriptor_stride",
     "has_own_descriptors",
+    "held_out_outputs",
     "init_student_from_teacher",
     "keypoint_cosines",
     "teacher_and_student_maps",
@@ -50,6 +51,13 @@ def teacher_and_student_maps(
         t, t_desc = teacher.dense(images)
     s, s_desc = student.dense(images)
     return t, s, t_desc, s_desc
+
+
+def held_out_outputs(teacher: Detector, student: Detector, batch: dict) -> dict[str, Tensor]:
+    """What a ``test_step`` returns for :class:`~semavoid.callbacks.HeldOutSummary`: ``teacher_logits`` and
+    ``student_logits`` ``(B,1,H,W)`` of ``batch["image"]``, and its ``mask`` ``(B,H,W)``."""
+    images = batch["image"]
+    return {"teacher_logits": teacher(images), "student_logits": student(images), "mask": batch["mask"]}
 
 
 def has_own_descriptors(teacher: Detector, student: Detector) -> bool:

@@ -14,6 +14,7 @@ import lightning as L
 import torch
 from omegaconf import DictConfig
 
+from ..callbacks.held_out import HeldOutSummary, format_summary, run_held_out
 from ..config import TrainConfig, instantiate_config, parse_train_config
 from ..data.augment import BatchAugment
 from ..detectors import build_detector
@@ -22,9 +23,8 @@ from ..detectors.weights import weights_module
 from ..distill.checkpoint_io import AtomicCheckpointIO
 from ..distill.module import DistillationModule
 from ..errors import ConfigError, DataError, MissingResourceError
-from ..eval.summary.held_out import format_summary, write_summary
 from ..eval.summary.matching_check import format_matching, matching_summary
-from ..io.weights import extract_state_dict, read_state_dict, refusal_reason, spec_sidecar
+from ..io.weights import refusal_reason, spec_sidecar
 from ..utils import ensure_writable
 
 log = logging.getLogger("semavoid")
@@ -163,34 +163,46 @@ def _train(cfg: TrainConfig) -> dict[str, Any]:
     ckpt = resume_path(cfg.ckpt_path, out_dir)
     module, datamodule, student_spec = _build(cfg)
     trainer = _fit(cfg, module, datamodule, out_dir, ckpt)
-    best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
-    if best and Path(best).is_file():
-        module.student.load_state_dict(extract_state_dict(read_state_dict(best)))
-        log.info("summary uses the best checkpoint by %s: %s", trainer.checkpoint_callback.monitor or "step", best)
     if not trainer.is_global_zero:
-        return {}  # every process trains the ablations, rank 0 summarises
-    if cfg.export_student:
-        _export(module, student_spec, out_dir)
+        return {}  # every process trains, rank 0 summarises
+    return _summarise(cfg, module, datamodule, trainer, student_spec)
+
+
+def _trained_steps(trainer: L.Trainer, out_dir: Path) -> int:
+    """The run's optimizer steps. ``ddp_spawn`` trains in child processes and their step count stays there; the
+    last checkpoint, written at every validation, has it."""
+    last = out_dir / "checkpoints" / "last.ckpt"
+    if trainer.global_step or not last.is_file():
+        return int(trainer.global_step)
+    return int(torch.load(last, map_location="cpu", weights_only=True).get("global_step", 0))
+
+
+def _summarise(
+    cfg: TrainConfig, module: DistillationModule, datamodule: Any, trainer: L.Trainer, student_spec: dict[str, Any]
+) -> dict[str, Any]:
+    """``trainer.test`` of the best checkpoint by validation KL on the test split (the held-out summary), then
+    ``student.pt`` from the same weights, the matching check and ``summary.json``."""
+    out_dir = Path(cfg.paths.output_dir)
+    best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
+    best = best if best and Path(best).is_file() else None
+    if best is not None:
+        log.info("summary uses the best checkpoint by %s: %s", trainer.checkpoint_callback.monitor or "step", best)
     metrics, summary_cfg = cfg.metrics, cfg.summary
     device = trainer.strategy.root_device  # Lightning moved the module back to the CPU after fit
-    extra = {"global_step": int(trainer.global_step), "seed": cfg.seed}
-    if summary_cfg.matching is not None:
-        extra |= matching_summary(out_dir, module.teacher, module.student, summary_cfg.matching, device)
-    summary = write_summary(
-        out_dir,
-        module.teacher,
-        module.student,
-        datamodule.summary_dataloader(),
+    held_out = HeldOutSummary(
+        out_dir, metrics.ks, metrics.k, nms=metrics.nms, border=metrics.border, radius=metrics.kept_radius,
         avoid=list(datamodule.avoid),
-        ks=metrics.ks,
-        k=metrics.k,
-        nms=metrics.nms,
-        border=metrics.border,
-        radius=metrics.kept_radius,
-        max_batches=summary_cfg.max_batches,
-        device=device,
-        extra=extra,
-    )
+    )  # fmt: skip
+    summary = run_held_out(
+        module, datamodule.summary_dataloader(), held_out, device=device, ckpt_path=best,
+        max_batches=summary_cfg.max_batches, logger=trainer.logger or False,
+    )  # fmt: skip
+    if cfg.export_student:  # the tested weights: run_held_out loaded the best checkpoint into the module
+        _export(module, student_spec, out_dir)
+    summary |= {"global_step": _trained_steps(trainer, out_dir), "seed": cfg.seed}
+    if summary_cfg.matching is not None:
+        summary |= matching_summary(out_dir, module.teacher, module.student, summary_cfg.matching, device)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(format_summary(summary))
     if summary_cfg.matching is not None:
         print(format_matching(summary))
