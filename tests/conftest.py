@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -16,10 +17,15 @@ from semavoid.data import synthetic_datamodule
 os.environ.setdefault("OMP_NUM_THREADS", "2")
 torch.set_num_threads(2)
 
+# Every test reaches the repository through these, wherever its folder sits under tests/.
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+SHARED = REPO.parent / "shared"  # data shared with the checkout, not versioned in it (photos, the paper's sources)
+
 # The optional back-ends (ultralytics, torchreid and the torchvision they import) are installed apart, in .extras/
 # (README's test command), and put on sys.path only by the tests that use them: a torchvision whose compiled ops
 # do not load kills `import lightning` in every process that imports it before semavoid (DDP's spawned workers do).
-EXTRAS = Path(__file__).resolve().parents[1] / ".extras"
+EXTRAS = REPO / ".extras"
 
 
 def has_extra(module: str) -> bool:
@@ -114,3 +120,9 @@ def compose_command(config_name: str, overrides: list[str]):
     (the command's module must be imported: it stores the schema the config is composed on)."""
     with initialize_config_module("semavoid.conf", version_base="1.3"):
         return compose(config_name, overrides=overrides)
+
+
+def run_cli(args: list[str], cwd, timeout: int = 600, exe: str = "semavoid", env_extra: dict | None = None):
+    """Run an installed console script (``exe``) in ``cwd``; the completed process, its output captured as text."""
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "2", **(env_extra or {})}
+    return subprocess.run([exe, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)

@@ -1,0 +1,76 @@
+"""``+benchmark=sfm``: several methods mapped several times on the embedded courtyard, medians and ranges."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hydra import compose, initialize_config_module
+
+from semavoid.errors import ConfigError
+from semavoid.eval.core.registry import benchmark_config, get_benchmark
+from semavoid.pipelines.evaluate import evaluate
+
+
+def _cfg(tmp_path, *overrides):
+    with initialize_config_module("semavoid.conf", version_base="1.3"):
+        return compose("eval", ["+benchmark=sfm", f"paths.output_dir={tmp_path}", *overrides])
+
+
+@pytest.mark.slow
+def test_sfm_compares_methods_over_runs(tmp_path):
+    cfg = _cfg(tmp_path, "benchmark.views=8", "benchmark.queries=1", "benchmark.runs=2",
+               "benchmark.max_keypoints=512", "compare=[sift,sift+SN]")  # fmt: skip
+    flats = evaluate(cfg)
+    assert set(flats) == {"SIFT", "SIFT+SN(oracle)"}
+    for label, m in flats.items():
+        # incremental mapping is not deterministic: one of the two maps registering every view is the bar
+        assert m["registered/max"] == 8 and m["points3D/min"] <= m["points3D"] <= m["points3D/max"]
+        assert m["queries"] == 1 and "localization@0.25m,2deg" in m
+        runs = sorted(p.name for p in (tmp_path / label).glob("run*"))
+        assert runs == ["run0", "run1"]
+        assert json.loads((tmp_path / label / "run1" / "summary.json").read_text())["seed"] == 1
+    # the oracle +SN filter keeps keypoints off the people (a subpixel keypoint may round onto a mask edge)
+    assert flats["SIFT+SN(oracle)"]["points_on_class"] <= 2 < flats["SIFT"]["points_on_class"]
+    table = (tmp_path / "comparison.md").read_text()
+    assert "points_on_class_range" in table and "pose@0.25m,2deg" in table
+
+
+def test_sfm_config_is_checked_before_any_work():
+    bench = get_benchmark("sfm")
+    with pytest.raises(ConfigError, match="source must be one of"):
+        benchmark_config(bench, {"source": "colmap"})
+    with pytest.raises(ConfigError, match="needs benchmark.root"):
+        benchmark_config(bench, {"source": "folder"})
+    with pytest.raises(ConfigError, match="unknown option"):
+        benchmark_config(bench, {"runz": 3})
+    with pytest.raises(ConfigError, match="map.mapper"):
+        benchmark_config(bench, {"map": {"mapper": "hierarchical"}})
+
+
+def test_tum_source_reads_frames_and_inverts_the_trajectory(tmp_path):
+    import cv2
+    import numpy as np
+    import pycolmap
+
+    from semavoid.maps.sources import tum_inputs
+    from tests.fixtures.maps import tiny_scene
+
+    scene = tiny_scene()
+    (tmp_path / "rgb").mkdir()
+    lines = []
+    for i, (image, R, t) in enumerate(zip(scene.images, scene.rotations, scene.translations)):
+        cv2.imwrite(str(tmp_path / "rgb" / f"{i:03d}.png"), image)
+        R_wc, c = R.T, -R.T @ t  # TUM stores camera-to-world
+        qx, qy, qz, qw = pycolmap.Rotation3d(R_wc).quat
+        lines.append(f"{i * 0.1:.1f} {c[0]} {c[1]} {c[2]} {qx} {qy} {qz} {qw}")
+    (tmp_path / "groundtruth.txt").write_text("\n".join(lines) + "\n")
+    K = scene.K
+    inputs = tum_inputs(tmp_path, "", [K[0, 0], K[1, 1], K[0, 2], K[1, 2]], step=2, queries=2, thresholds=())
+    assert inputs.names == ["000.png", "002.png", "004.png", "006.png", "008.png"]
+    assert inputs.queries == ["001.png", "005.png"]
+    R, t = inputs.truth["004.png"]
+    assert np.allclose(R, scene.rotations[4]) and np.allclose(t, scene.translations[4])
+    assert inputs.intrinsics[2] == K[0, 2] + 0.5  # COLMAP's convention
+    with pytest.raises(ConfigError, match="intrinsics"):
+        tum_inputs(tmp_path, "", None, step=2, queries=0, thresholds=())
