@@ -25,6 +25,7 @@ OPTIONAL: dict[str, tuple[str, str]] = {
     "poselib": ("poselib", "geometry"),
     "ultralytics": ("ultralytics", "seg"),
     "skimage": ("scikit-image", "matching"),
+    "scipy": ("scipy", "prw"),
     "tensorboard": ("tensorboard", "tensorboard"),
     "hydra_plugins.hydra_submitit_launcher": ("hydra-submitit-launcher", "slurm"),
 }

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError, MissingResourceError
+from ..utils import require
 
 __all__ = ["PersonBox", "PRW", "read_prw", "camera_of"]
 
@@ -57,10 +58,7 @@ def camera_of(frame: str) -> int:
 
 
 def _loadmat(path: Path) -> dict:
-    try:
-        from scipy.io import loadmat
-    except ImportError:
-        raise MissingResourceError("reading PRW's .mat annotations needs scipy: pip install scipy") from None
+    loadmat = require("scipy.io", "reading PRW's .mat annotations").loadmat
     if not path.is_file():
         raise MissingResourceError(f"{path} not found; the PRW layout is {LAYOUT}")
     try:

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from ..data.synthetic import OBJ_CONTRAST, SceneConfig, _person_mask, _texture, render_scene
+from ..utils import require
 
 __all__ = ["write_synthetic_prw"]
 
@@ -77,8 +78,7 @@ def _write_frame(
     root: Path, name: str, img: np.ndarray, labels: np.ndarray, rows: list[list[int]], rng: np.random.Generator
 ) -> None:
     """The frame (``img`` ``(H,W,3)`` in [0,1], with sensor noise), its label PNG and its PRW annotation file."""
-    from scipy.io import savemat
-
+    savemat = require("scipy.io", "the synthetic PRW set").savemat
     u8 = np.round(np.clip(img + rng.normal(0, 0.01, img.shape), 0, 1) * 255).astype(np.uint8)
     cv2.imwrite(str(root / "frames" / f"{name}.png"), u8[..., ::-1])
     cv2.imwrite(str(root / "labels" / f"{name}.png"), labels)  # exact silhouettes: {person: 255}
@@ -87,8 +87,7 @@ def _write_frame(
 
 def _write_index(root: Path, names: list[str], queries: list[str]) -> None:
     """PRW's list of test frames and its query file."""
-    from scipy.io import savemat
-
+    savemat = require("scipy.io", "the synthetic PRW set").savemat
     savemat(str(root / "frame_test.mat"), {"img_index_test": np.array(names, dtype=object).reshape(-1, 1)})
     (root / "query_info.txt").write_text("\n".join(queries) + "\n")
 
@@ -123,7 +122,7 @@ def write_synthetic_prw(
     Returns:
         counts of frames, queries, gallery boxes and attack images.
     """
-    import scipy.io  # noqa: F401  # scipy is optional: fail before writing anything without it
+    require("scipy.io", "the synthetic PRW set")  # before anything is written
 
     root = Path(root)
     for d in ("frames", "annotations", "attack", "labels"):

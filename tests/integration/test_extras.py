@@ -9,6 +9,7 @@ import re
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -68,7 +69,7 @@ def _hide(monkeypatch, *names: str) -> None:
         monkeypatch.setitem(sys.modules, name, None)
 
 
-def test_each_optional_import_names_its_extra(monkeypatch):
+def test_each_optional_import_names_its_extra(monkeypatch, tmp_path):
     from semavoid.eval.summary.matching_check import skimage_photo
     from semavoid.maps.colmap import require_pycolmap
     from semavoid.masks.yolo import load_yolo
@@ -84,6 +85,17 @@ def test_each_optional_import_names_its_extra(monkeypatch):
         require_pycolmap()
     with pytest.raises(MissingResourceError, match=r'needs scikit-image: pip install "semavoid\[matching\]"$'):
         skimage_photo("camera")
+
+    from semavoid.privacy.prw import _loadmat
+    from semavoid.privacy.synthetic_prw import write_synthetic_prw
+
+    _hide(monkeypatch, "scipy", "scipy.io")
+    prw = r'needs scipy: pip install "semavoid\[prw\]"$'
+    with pytest.raises(MissingResourceError, match=r"^reading PRW's .mat annotations " + prw):
+        _loadmat(Path("frame_test.mat"))
+    with pytest.raises(MissingResourceError, match=r"^the synthetic PRW set " + prw):
+        write_synthetic_prw(tmp_path / "prw")
+    assert not (tmp_path / "prw").exists()  # refused before anything is written
 
 
 def test_no_optional_package_is_imported_around_require():
