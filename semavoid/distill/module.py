@@ -136,11 +136,6 @@ class DistillationModule(L.LightningModule):
         """Student logits ``(B,1,H,W)``."""
         return self.student(images)
 
-    @torch.no_grad()
-    def teacher_logits(self, images: Tensor) -> Tensor:
-        """Teacher logits ``(B,1,H,W)``, without gradients."""
-        return self.teacher(images)
-
     def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
         # on the device, so a GPU augments the batch rather than the loader workers
         if self.augment is not None and self.trainer is not None and self.trainer.training:
