@@ -56,6 +56,7 @@ def test_an_ablation_whose_keys_something_later_overrides_is_refused(tmp_path):
         check_ablation(cfg, "student", PACKAGED)
 
 
+@pytest.mark.slow
 def test_a_sweep_over_another_key_with_the_ablations_is_refused_before_training(tmp_path):
     res = run_cli(["+recipe=demo_shared", "seed=0,1", f"hydra.sweep.dir={tmp_path}/sweep"], cwd=tmp_path)
     assert res.returncode == 2 and "swept with seed" in res.stderr and "Traceback" not in res.stderr

@@ -97,12 +97,14 @@ def test_typo_in_a_section_fails_with_the_valid_keys(tmp_path):
             parse_train_config(compose_config([override], str(tmp_path)))
 
 
+@pytest.mark.slow
 def test_unknown_recipe_fails_loudly(tmp_path):
     res = run_cli(["+recipe=does_not_exist", f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path)
     assert res.returncode != 0 and "recipe/does_not_exist" in res.stderr
     assert not (tmp_path / "run" / "summary.json").exists()
 
 
+@pytest.mark.slow
 def test_unknown_class_fails_with_one_readable_line(tmp_path):
     res = run_cli(["+recipe=demo", "data.avoid=[pedestrian]", f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path)
     assert res.returncode == 2
@@ -132,6 +134,7 @@ def test_demo_cli_runs_end_to_end_outside_the_repo(tmp_path):
     assert json.loads((resumed / "summary.json").read_text())["global_step"] == 6
 
 
+@pytest.mark.slow
 def test_resuming_from_a_pickled_checkpoint_is_refused_and_runs_no_code(tmp_path):
     import pickle
 
@@ -198,6 +201,7 @@ def test_wheel_ships_configs_and_recipes(tmp_path):
         assert needed in names, needed
 
 
+@pytest.mark.slow
 def test_missing_resume_checkpoint_fails_before_training(tmp_path):
     res = run_cli(["+recipe=demo", "ckpt_path=last", f"hydra.run.dir={tmp_path}/run"], cwd=tmp_path)
     assert res.returncode == 2 and "checkpoint to resume from not found" in res.stderr
@@ -223,6 +227,7 @@ def test_ci_runs_the_readme_test_command():
     assert "```bash\npip install torch==2.13.0 -e . && semavoid +recipe=demo\n```" in readme
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("exe", "args", "line", "keys"),
     [

@@ -29,6 +29,7 @@ def test_help_lists_the_groups_or_the_options(script, tmp_path, monkeypatch, cap
     assert not list(tmp_path.iterdir())  # --help writes nothing
 
 
+@pytest.mark.slow
 def test_semavoid_map_names_its_required_feature_method(tmp_path):
     res = subprocess.run(["semavoid-map", f"images={tmp_path}"], capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 2 and res.stderr.startswith("semavoid-map: error: set features=NAME")

@@ -55,6 +55,7 @@ def test_load_detector_from_names_checkpoints_exports_and_safetensors(tmp_path):
         semavoid.load_detector(files[0], detector={"name": "tiny_cnn", "width": 8})
 
 
+@pytest.mark.slow
 def test_dedode_export_loads_strictly_into_kornia(tmp_path):
     from kornia.feature.dedode.dedode_models import get_detector
 

@@ -14,6 +14,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 from tests.conftest import REPO
 
 DOC = REPO / "docs" / "extending.md"
@@ -72,6 +74,7 @@ def test_the_page_shows_each_kind_in_one_file():
     assert len(blocks) >= 4
 
 
+@pytest.mark.slow
 def test_the_page_runs_as_written(tmp_path):
     files, blocks = page()
     install(tmp_path, files)

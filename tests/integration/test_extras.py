@@ -50,6 +50,7 @@ def test_the_training_run_checks_its_extras_before_training(monkeypatch, tmp_pat
         require_extras(compose_config(["+recipe=demo_shared"], str(tmp_path)))
 
 
+@pytest.mark.slow
 def test_demo_shared_without_scikit_image_fails_at_start_up(tmp_path):
     hidden = tmp_path / "hidden" / "skimage"
     hidden.mkdir(parents=True)

@@ -135,6 +135,7 @@ def test_main_names_what_is_missing(run_dir, tmp_path):
         main()
 
 
+@pytest.mark.slow
 def test_the_command_reports_one_line(tmp_path):
     run = subprocess.run(["semavoid-footage", f"run={tmp_path}"], capture_output=True, text=True, cwd=tmp_path)
     expected = (

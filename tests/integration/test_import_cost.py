@@ -46,11 +46,13 @@ def _loaded_after_import(module: str) -> list[str]:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("module", ["semavoid.pipelines.train", "semavoid.cli.train"])
 def test_training_entry_point_loads_no_benchmark(module):
     assert _loaded_after_import(module) == []
 
 
+@pytest.mark.slow
 def test_the_pipelines_names_are_the_functions_however_imported():
     """``semavoid.pipelines`` loads each pipeline on first use, and ``train``/``evaluate`` stay the functions after
     their modules were imported directly (which sets a submodule as its package's attribute)."""
@@ -64,6 +66,7 @@ def test_the_pipelines_names_are_the_functions_however_imported():
     assert res.returncode == 0 and res.stdout.split() == ["True"], res.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_benchmarks_register_on_first_lookup():
     """The built-in benchmarks and matchers are still there for whoever asks (``semavoid-eval``), by name or by
     listing the registry."""

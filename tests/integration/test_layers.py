@@ -13,6 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from tests.conftest import REPO
 
 ROOT = REPO / "semavoid"
@@ -218,6 +220,7 @@ def test_import_semavoid_is_light_and_imports_no_cli():
     assert out == ["0", "0", "False"]
 
 
+@pytest.mark.slow
 def test_public_names_resolve_without_the_cli():
     code = (
         "import sys, semavoid; [getattr(semavoid, n) for n in semavoid.__all__]; "

@@ -69,6 +69,7 @@ def test_misanthrope_recipe_trains_on_tiny_coco_and_exports_into_kornia(tmp_path
         assert torch.allclose(trained(x), upstream((x - trained._mean) / trained._std), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_offline_without_weights_or_coco_fails_with_one_readable_line(tmp_path):
     res = run_cli(
         ["+recipe=misanthrope_dedode", "trainer=default", f"hydra.run.dir={tmp_path}/run"],
@@ -82,6 +83,7 @@ def test_offline_without_weights_or_coco_fails_with_one_readable_line(tmp_path):
     assert str(tmp_path / "torch" / "hub" / "checkpoints") in res.stderr
 
 
+@pytest.mark.slow
 def test_offline_without_coco_fails_with_one_readable_line(tmp_path, dedode_weights):
     res = run_cli(
         [
@@ -98,6 +100,7 @@ def test_offline_without_coco_fails_with_one_readable_line(tmp_path, dedode_weig
     assert "no_coco" in res.stderr and "cocodataset.org" in res.stderr
 
 
+@pytest.mark.slow
 def test_missing_teacher_weights_fail_with_one_readable_line(tmp_path):
     images, ann = write_tiny_coco(tmp_path)
     res = run_cli(

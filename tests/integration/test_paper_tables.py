@@ -201,6 +201,7 @@ def test_errors_name_what_is_wrong(tmp_path):
     assert sorted(PAPER_TABLES) == ["fig2", "table1", "table2", "table3", "table4", "table5"]
 
 
+@pytest.mark.slow
 def test_the_command_reports_one_line(tmp_path):
     run = subprocess.run(
         ["semavoid-paper-table", "table=table9", f"results={tmp_path}"], capture_output=True, text=True, cwd=tmp_path

@@ -211,6 +211,7 @@ def test_comparison_table_bolds_the_best_per_column():
     assert "| A | **90.00** |" in table and "mma@3/i" not in table
 
 
+@pytest.mark.slow
 def test_dedode_descriptor_loads_the_official_key_layout(tmp_path):
 
     from semavoid.features.descriptors import _DeDoDeNet

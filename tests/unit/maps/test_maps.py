@@ -174,6 +174,7 @@ def test_bad_inputs_are_named_not_crashed(scene, scene_dir, tmp_path):
         build_map(folder.inputs, NaNs(scene), MutualNNMatcher(), tmp_path / "nan", MapOptions())
 
 
+@pytest.mark.slow
 def test_no_reconstruction_says_why(scene, scene_dir, tmp_path):
     class Scrambled(ProjectedPoints):  # every image gets unrelated descriptors: matches are random
         def __call__(self, image, record):

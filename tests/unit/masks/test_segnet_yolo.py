@@ -71,6 +71,7 @@ def test_sn_with_yolo_masks_removes_every_keypoint_on_them(photos, tmp_path):
             assert not mask[kp[:, 1], kp[:, 0]].any(), name
 
 
+@pytest.mark.slow
 def test_detect_cli_with_a_yolo_sn_says_the_masks_come_from_an_untrained_network(photos, tmp_path, extras):
     sn = ("sn={_target_:semavoid.masks.SegNetMaskSource,backend:ultralytics,model:yolov8n-seg.yaml,"
           f"avoid:[person],confidence:{LOW_CONF},cpu_nms_fallback:true}}")  # fmt: skip
