@@ -64,16 +64,19 @@ def colmap_sift(inputs, work: Path, max_keypoints: int, threads: int) -> tuple[d
     return times, max(models.values(), key=lambda r: r.num_reg_images()) if models else None
 
 
-def semavoid_map(inputs, work: Path, features: str, max_keypoints: int, threads: int) -> tuple[dict, object]:
-    """semavoid's stages with the named feature method."""
+def semavoid_map(
+    inputs, work: Path, features: str, max_keypoints: int, threads: int, overrides: dict | None = None
+) -> tuple[dict, object, dict]:
+    """semavoid's stages with the named feature method (``overrides``: keys of its config); stage times, the
+    largest model and the features of every image."""
     with initialize_config_module("semavoid.conf", version_base="1.3"):
         cfg = compose("map", [f"features={features}", "images=.", "output=."])
-    spec = OmegaConf.to_container(cfg.features, resolve=True) | {"max_keypoints": max_keypoints}
+    spec = OmegaConf.to_container(cfg.features, resolve=True) | (overrides or {}) | {"max_keypoints": max_keypoints}
     method = build_features(spec)
     matcher = build_matcher(OmegaConf.to_container(cfg.matcher, resolve=True), method, spec)  # as semavoid-map
     times: dict = {}
     out = work / "semavoid"
-    out.mkdir()
+    out.mkdir(parents=True)
     opts = MapOptions()
     with FeatureCache(out / "features.h5", PlainExtractor(method)) as cache:
         with timed(times, "features"):
@@ -83,7 +86,7 @@ def semavoid_map(inputs, work: Path, features: str, max_keypoints: int, threads:
     with timed(times, "mapping"):  # the mapper alone: semavoid-map's pictures and summary come after it
         rec = run_mapper(prep.database, inputs.image_dir, out / "models", seed=0, fixed_intrinsics=True,
                          num_threads=threads)  # fmt: skip
-    return times, rec
+    return times, rec, prep.features
 
 
 def main() -> None:
@@ -99,7 +102,7 @@ def main() -> None:
         inputs = read_map_folder(root, thresholds=THRESHOLDS).inputs
         inputs.queries = []
         t_colmap, r_colmap = colmap_sift(inputs, work, args.max_keypoints, args.threads)
-        t_ours, r_ours = semavoid_map(inputs, work, args.features, args.max_keypoints, args.threads)
+        t_ours, r_ours, _ = semavoid_map(inputs, work, args.features, args.max_keypoints, args.threads)
         print(f"{len(inputs.names)} images, {args.max_keypoints} keypoints, {args.threads} threads")
         print(f"| stage | COLMAP SIFT wall (CPU) s | semavoid {args.features} wall (CPU) s | ratio wall |")
         print("|---|---:|---:|---:|")

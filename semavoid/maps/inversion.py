@@ -44,6 +44,7 @@ from .folder import read_map_folder
 
 __all__ = [
     "MapViews", "read_map", "point_descriptors", "with_colour", "map_view_features", "map_sparse_input", "invert_map",
+    "invert_maps",
 ]  # fmt: skip
 
 VISIBILITY = ("observed", "in_view")
@@ -209,8 +210,8 @@ def _audit(model: Any, data: SparseFeatureDataset) -> list[dict[str, Any]]:
     return rows
 
 
-def invert_map(
-    audited: MapViews,
+def invert_maps(
+    audited: Mapping[str, MapViews | Sequence[MapViews]],
     attack_maps: Sequence[MapViews],
     *,
     mode: str = "mean",
@@ -224,12 +225,17 @@ def invert_map(
     base_channels: int = 16,
     depth: int = 3,
     seed: int = 0,
-) -> dict[str, Any]:
-    """Train the privacy benchmark's attacker on the views of ``attack_maps`` (maps of other scenes, made with the
-    same feature method), then reconstruct every view of ``audited`` from the map alone.
+) -> dict[str, dict[str, Any]]:
+    """Train the privacy benchmark's attacker once on the views of ``attack_maps`` (maps of other scenes), then
+    reconstruct every view of each audited group from its map alone.
+
+    The paper's protocol is one attacker trained on the original detector's features and applied to every method:
+    ``attack_maps`` made with the teacher, ``audited`` ``{"teacher": ..., "student": ...}``. An attacker trained on
+    each method's own maps (one call per method) is the adaptive protocol.
 
     Args:
-        audited: the map under audit, with its views' class masks.
+        audited: label -> the map under audit (with its views' class masks) or several maps; the means of a label
+            are over all its views.
         attack_maps: the attacker's training maps; none may hold an audited image.
         mode, visibility, max_points: the points and descriptors of each view (:func:`point_descriptors`,
             :func:`map_view_features`).
@@ -238,24 +244,44 @@ def invert_map(
         steps, batch_size, lr, base_channels, depth, seed: the attacker's training (AdamW, L1 at every scale).
 
     Returns:
-        means over the audited views of ``mae_in``, ``mae_out``, ``psnr_in``, ``psnr_out``, ``ssim_in``,
+        label -> means over its views of ``mae_in``, ``mae_out``, ``psnr_in``, ``psnr_out``, ``ssim_in``,
         ``ssim_out`` (inside / outside the class masks) and ``error_ratio`` (per view ``mae_in / mae_out``; views
         without class pixels left out), ``points`` and ``points_in_mask`` (projected points per view and their
-        share on the class), ``views``, ``attack_views``, ``descriptor_scale`` and ``per_view`` (one row per view).
+        share on the class), ``views``, ``attack_views``, ``descriptor_scale`` and ``per_view`` (one row per view,
+        ``map``: the index of its map in the label's sequence).
     """
     if not attack_maps:
         raise ConfigError("invert_map needs at least one map of another scene to train the attacker on")
-    train_s = [s for m in attack_maps for s in _view_samples(m, mode, size, visibility, max_points, colour)]
-    audit_s = _view_samples(audited, mode, size, visibility, max_points, colour)
-    _check_samples(train_s, audit_s, depth)
-    scale = SparseFeatureDataset.scale_for(train_s)  # the attacker's scale, applied unchanged to the audited map
+    views = lambda m: _view_samples(m, mode, size, visibility, max_points, colour)  # noqa: E731
+    train_s = [s for m in attack_maps for s in views(m)]
+    groups = {k: [v] if isinstance(v, MapViews) else list(v) for k, v in audited.items()}
+    per_map = {k: [views(m) for m in maps] for k, maps in groups.items()}
+    _check_samples(train_s, [s for maps in per_map.values() for samples in maps for s in samples], depth)
+    scale = SparseFeatureDataset.scale_for(train_s)  # the attacker's scale, applied unchanged to the audited maps
     conf = AttackConfig(steps=steps, batch_size=batch_size, lr=lr, base_channels=base_channels, depth=depth,
                         seed=seed, reuse_attack=False)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         model = train_attack(SparseFeatureDataset(train_s, scale), conf, Path(tmp) / "attack.ckpt", "", None)
-    rows = _audit(model, SparseFeatureDataset(audit_s, scale))
-    out: dict[str, Any] = {}
+    out = {}
+    for label, maps in per_map.items():
+        rows = _audit(model, SparseFeatureDataset([s for samples in maps for s in samples], scale))
+        for row, index in zip(rows, [i for i, samples in enumerate(maps) for _ in samples]):
+            row["map"] = index
+        out[label] = _means(rows) | {"views": len(rows), "attack_views": len(train_s), "descriptor_scale": scale,
+                                     "per_view": rows}  # fmt: skip
+    return out
+
+
+def _means(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    out = {}
     for key in (*PER_VIEW, "points", "points_in_mask"):
         vals = np.array([r[key] for r in rows], float)
         out[key] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
-    return out | {"views": len(rows), "attack_views": len(train_s), "descriptor_scale": scale, "per_view": rows}
+    return out
+
+
+def invert_map(
+    audited: MapViews | Sequence[MapViews], attack_maps: Sequence[MapViews], **options: Any
+) -> dict[str, Any]:
+    """:func:`invert_maps` of one audited map (or several, means over all their views): its figures."""
+    return invert_maps({"audited": audited}, attack_maps, **options)["audited"]
