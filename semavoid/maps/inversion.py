@@ -251,7 +251,7 @@ def invert_maps(
         ``map``: the index of its map in the label's sequence).
     """
     if not attack_maps:
-        raise ConfigError("invert_map needs at least one map of another scene to train the attacker on")
+        raise ConfigError("map inversion needs at least one map of another scene to train the attacker on")
     views = lambda m: _view_samples(m, mode, size, visibility, max_points, colour)  # noqa: E731
     train_s = [s for m in attack_maps for s in views(m)]
     groups = {k: [v] if isinstance(v, MapViews) else list(v) for k, v in audited.items()}

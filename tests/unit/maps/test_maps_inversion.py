@@ -131,11 +131,15 @@ def test_invert_map_trains_on_another_scene_and_reports_in_and_out(tiny_maps):
         invert_map(tiny_maps[0], [tiny_maps[1]], size=(44, 64), steps=1)
 
 
-def test_invert_maps_audits_every_group_with_one_attacker(tiny_maps):
-    from semavoid.maps.inversion import invert_maps
+def test_invert_maps_audits_every_group_with_one_attacker(tiny_maps, monkeypatch):
+    from semavoid.maps import inversion
 
+    trained = []
+    real = inversion.train_attack
+    monkeypatch.setattr(inversion, "train_attack", lambda *a, **k: trained.append(1) or real(*a, **k))
     kw = dict(size=(48, 64), steps=3, batch_size=2, base_channels=4)
-    groups = invert_maps({"one": tiny_maps[0], "twice": [tiny_maps[0], tiny_maps[0]]}, [tiny_maps[1]], **kw)
+    groups = inversion.invert_maps({"one": tiny_maps[0], "twice": [tiny_maps[0], tiny_maps[0]]}, [tiny_maps[1]], **kw)
+    assert len(trained) == 1
     one, twice = groups["one"], groups["twice"]
     assert twice["views"] == 2 * one["views"] and {r["map"] for r in twice["per_view"]} == {0, 1}
     # one attacker for every group: the same map gives the same reconstruction in both, and the same as invert_map's
