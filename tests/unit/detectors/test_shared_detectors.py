@@ -18,6 +18,8 @@ from semavoid.features import build_features
 from semavoid.features.dense import DetectorFeatures
 from semavoid.io.weights import hub_cache_dir
 from semavoid.losses import masked_distillation_kl
+from tests.fixtures.hub import offline_hub
+from tests.fixtures.hub import structured_image as _image
 
 # name -> (kornia module with the official layout, how the release file wraps its state dict, weight name, cache file)
 KORNIA = {
@@ -33,26 +35,18 @@ _TORCH_HUB_LOAD = torch.hub.load_state_dict_from_url  # kornia reads its cached 
 @pytest.fixture(scope="module")
 def hub(tmp_path_factory):
     """A torch hub cache holding random weights for every model, in kornia's layout; downloads fail."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("TORCH_HOME", str(tmp_path_factory.mktemp("torch_home")))
-        mp.setattr(torch.hub, "load_state_dict_from_url", lambda *a, **k: pytest.fail("no download expected"))
-        hub_cache_dir().mkdir(parents=True)
+    with offline_hub(tmp_path_factory) as cache:
         torch.manual_seed(0)
         states = {}
         for name, (make, wrap, _, filename) in KORNIA.items():
             states[name] = make().state_dict()
-            torch.save(wrap(states[name]), hub_cache_dir() / filename)
+            torch.save(wrap(states[name]), cache / filename)
         yield states
 
 
 @pytest.fixture(scope="module")
 def teachers(hub):
     return {name: build_detector({"name": name, "weights": KORNIA[name][2]}).eval() for name in KORNIA}
-
-
-def _image(h: int = 64, w: int = 64, seed: int = 0) -> torch.Tensor:
-    g = torch.Generator().manual_seed(seed)
-    return torch.nn.functional.avg_pool2d(torch.rand(1, 3, h + 2, w + 2, generator=g), 3, 1)  # a little structure
 
 
 @pytest.mark.parametrize("name", list(KORNIA))

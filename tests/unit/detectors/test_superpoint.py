@@ -22,8 +22,9 @@ from semavoid.errors import DataError, MissingResourceError
 from semavoid.eval.matching.lightglue import lightglue_features_of, official_state
 from semavoid.eval.matching.matchers import build_matcher
 from semavoid.features import build_features
-from semavoid.io.weights import hub_cache_dir
 from tests.conftest import compose_config, compose_eval, cpu_trainer
+from tests.fixtures.hub import offline_hub
+from tests.fixtures.hub import structured_image as _image
 
 # the released file's keys: name -> (out channels, in channels, kernel)
 LAYOUT = {
@@ -48,23 +49,15 @@ def released_state(seed: int = 0) -> dict[str, torch.Tensor]:
 @pytest.fixture(scope="module")
 def hub(tmp_path_factory):
     """A torch hub cache holding ``superpoint_v1.pth`` (legacy serialisation, as the 2018 file); downloads fail."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("TORCH_HOME", str(tmp_path_factory.mktemp("torch_home")))
-        mp.setattr(torch.hub, "load_state_dict_from_url", lambda *a, **k: pytest.fail("no download expected"))
-        hub_cache_dir().mkdir(parents=True)
+    with offline_hub(tmp_path_factory) as cache:
         state = released_state()
-        torch.save(state, hub_cache_dir() / "superpoint_v1.pth", _use_new_zipfile_serialization=False)
+        torch.save(state, cache / "superpoint_v1.pth", _use_new_zipfile_serialization=False)
         yield state
 
 
 @pytest.fixture(scope="module")
 def teacher(hub):
     return build_detector({"name": "superpoint", "weights": "superpoint"}).eval()
-
-
-def _image(h: int = 64, w: int = 64, seed: int = 0) -> torch.Tensor:
-    g = torch.Generator().manual_seed(seed)
-    return F.avg_pool2d(torch.rand(1, 3, h + 2, w + 2, generator=g), 3, 1)  # a little structure
 
 
 def test_released_layout_loads_strictly_and_a_wrong_or_missing_file_is_one_line(hub, teacher, tmp_path, monkeypatch):
