@@ -6,7 +6,9 @@ the student's maps of courtyards ``--audit-seeds``; ``--protocol adaptive`` trai
 method's own maps instead. Budgets as in docs/maps.md: HKT 296 keypoints (1.07% of 192x144, ``mnn_ratio``), LKT 75
 (0.27%, plain ``mnn``: the ratio test leaves the tiny detectors too few matches at 75). The scenes and maps are
 written under ``--out`` and reused by a rerun (delete a map's folder to rebuild it). Prints one table row per budget
-and method, and the student / teacher ratio of the error ratios.
+and method, and each method's error ratio over the teacher's. With ``--protocol fixed`` the teacher's maps
+filtered by the exact masks (``demo_teacher+SN``, an oracle) are audited too: the gap of a detector that never
+fires on people, under the same attacker (``--no-oracle`` leaves them out).
 
     python benchmarks/bench_map_inversion.py --out DIR [--train-seeds 4-27] [--audit-seeds 0-3] [--steps 4000]
 """
@@ -27,6 +29,9 @@ from semavoid.pipelines.map import make_map
 
 BUDGETS = {"hkt": (296, "mnn_ratio"), "lkt": (75, "mnn")}
 METHODS = ("demo_teacher", "demo_student")
+# the teacher's maps with the keypoints on people dropped by the exact masks (+SN with an oracle segmentation):
+# what a detector that never fires on people would leave, the ceiling of the student's gap under this attacker
+ORACLE = "demo_teacher+SN"
 
 
 def seeds(text: str) -> list[int]:
@@ -45,8 +50,9 @@ def the_map(out: Path, method: str, budget: str, seed: int):
     folder = out / "maps" / f"{method}-{budget}-s{seed}"
     if not (folder / "summary.json").exists():
         kp, matcher = BUDGETS[budget]
-        overrides = [f"images={root}", f"features={method}", f"output={folder}", f"max_keypoints={kp}",
-                     f"matcher={matcher}", "map.overwrite=true"]  # fmt: skip
+        name, sn = method.removesuffix("+SN"), method.endswith("+SN")
+        overrides = [f"images={root}", f"features={name}", f"sn={str(sn).lower()}", f"output={folder}",
+                     f"max_keypoints={kp}", f"matcher={matcher}", "map.overwrite=true"]  # fmt: skip
         with initialize_config_module("semavoid.conf", version_base="1.3"):
             make_map(compose("map", overrides))
     return read_map(folder, root) if (folder / "sparse" / "0").is_dir() else None
@@ -54,8 +60,9 @@ def the_map(out: Path, method: str, budget: str, seed: int):
 
 def run_budget(args: argparse.Namespace, budget: str) -> dict[str, dict]:
     """The audit of both methods' maps at ``budget``: method -> :func:`invert_maps` figures."""
-    audited = {m: [v for s in seeds(args.audit_seeds) if (v := the_map(args.out, m, budget, s))] for m in METHODS}
-    trainers = {m: "demo_teacher" if args.protocol == "fixed" else m for m in METHODS}
+    methods = (*METHODS, ORACLE) if args.protocol == "fixed" and not args.no_oracle else METHODS
+    audited = {m: [v for s in seeds(args.audit_seeds) if (v := the_map(args.out, m, budget, s))] for m in methods}
+    trainers = {m: "demo_teacher" if args.protocol == "fixed" else m for m in methods}
     options = dict(steps=args.steps, size=(72, 96), colour=not args.no_colour, batch_size=args.batch_size)
     results = {}
     for trainer in dict.fromkeys(trainers.values()):
@@ -75,6 +82,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch-size", type=int, default=4)
     ap.add_argument("--no-colour", action="store_true", help="descriptors only, without the points' RGB")
+    ap.add_argument("--no-oracle", action="store_true", help="leave out the teacher+SN(oracle) maps")
     args = ap.parse_args()
     print("| budget | features | views | points per view | on person | MAE in / out | SSIM in / out | error ratio |")
     print("|---|---|---:|---:|---:|---|---|---:|")
@@ -85,9 +93,10 @@ def main() -> None:
             print(f"| {budget.upper()} ({BUDGETS[budget][0]} kp) | {m} | {r['views']} | {r['points']:.0f} | "
                   f"{100 * r['points_in_mask']:.1f}% | {r['mae_in']:.3f} / {r['mae_out']:.3f} | "
                   f"{r['ssim_in']:.3f} / {r['ssim_out']:.3f} | {r['error_ratio']:.2f} |")  # fmt: skip
-        gap = res["demo_student"]["error_ratio"] / res["demo_teacher"]["error_ratio"]
+        gaps = {m: r["error_ratio"] / res["demo_teacher"]["error_ratio"] for m, r in res.items() if m != METHODS[0]}
         seconds = (time.perf_counter() - w, time.process_time() - c)
-        print(f"{budget}: student / teacher error ratio {gap:.3f}; {seconds[0]:.0f} s wall ({seconds[1]:.0f} s CPU)")
+        print(f"{budget}: error ratio / the teacher's: " + ", ".join(f"{m} {g:.3f}" for m, g in gaps.items())
+              + f"; {seconds[0]:.0f} s wall ({seconds[1]:.0f} s CPU)")  # fmt: skip
         (args.out / f"inversion-{budget}-{args.protocol}.json").write_text(
             json.dumps({m: {k: v for k, v in r.items() if k != "per_view"} for m, r in res.items()}, indent=1)
         )

@@ -8,6 +8,9 @@ Registered through the ``semavoid.benchmarks`` entry point (``sfm = "semavoid.ma
 
 from __future__ import annotations
 
+import dataclasses
+import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,8 +23,12 @@ from ..eval.core.cache import FeatureCache
 from ..eval.core.registry import BenchmarkResult, register_benchmark
 from ..eval.matching.matchers import Matcher
 from .build import MapInputs, MapOptions, prepare_map, reconstruct, write_summary
+from .inversion import MapAttacker
 from .scene import MultiViewConfig
+from .sfm_inversion import INVERSION_KEYS, SfmInversionConfig, audit_run, map_attacker
 from .sources import SOURCES, folder_inputs, synthetic_inputs, tum_inputs
+
+log = logging.getLogger("semavoid.maps")
 
 __all__ = ["SfmConfig", "run_sfm"]
 
@@ -29,6 +36,8 @@ __all__ = ["SfmConfig", "run_sfm"]
 STATS = ("registered", "points3D", "track_length", "reprojection_error", "points_on_class", "points_mostly_on_class",
          "rotation_error_median", "position_error_median")  # fmt: skip
 RANGED = ("registered", "points3D", "points_on_class")
+# the inversion's columns (the probe's only with benchmark.inversion.yolo_weights)
+INVERSION_COLUMNS = tuple(f"inversion_{k}" for k in (*INVERSION_KEYS[:2], "yolo_recall"))
 
 
 @dataclass
@@ -52,6 +61,7 @@ class SfmConfig:
     runs: int = 3
     thresholds: list[Any] = field(default_factory=lambda: [[0.25, 2.0], [0.5, 5.0], [5.0, 10.0]])
     map: MapOptions = field(default_factory=MapOptions)
+    inversion: SfmInversionConfig = field(default_factory=SfmInversionConfig)
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
@@ -64,18 +74,52 @@ class SfmConfig:
             self.thresholds = [[float(p), float(r)] for p, r in self.thresholds]
         except (TypeError, ValueError):
             raise ConfigError(f"benchmark.thresholds: [position, rotation_deg] pairs, got {self.thresholds}") from None
+        inv = self.inversion
+        if inv.enabled and self.source == "synthetic" and not inv.train_roots and self.seed in inv.train_seeds:
+            raise ConfigError(f"benchmark.inversion.train_seeds holds the audited courtyard {self.seed}: the attacker "
+                              "trains on other scenes")  # fmt: skip
+
+
+def _scene(conf: SfmConfig) -> MultiViewConfig:
+    return MultiViewConfig(
+        views=conf.views, queries=conf.queries, height=conf.height, width=conf.width, supersample=conf.supersample
+    )
 
 
 def _inputs(conf: SfmConfig, out_dir: Path) -> MapInputs:
     thresholds = [(float(p), float(r)) for p, r in conf.thresholds]
     if conf.source == "synthetic":
-        scene = MultiViewConfig(
-            views=conf.views, queries=conf.queries, height=conf.height, width=conf.width, supersample=conf.supersample
-        )
-        return synthetic_inputs(out_dir / "scene", conf.seed, scene, thresholds, conf.avoid)
+        return synthetic_inputs(out_dir / "scene", conf.seed, _scene(conf), thresholds, conf.avoid)
     if conf.source == "folder":
         return folder_inputs(Path(conf.root), conf.classes, conf.avoid, thresholds)
     return tum_inputs(Path(conf.root), conf.trajectory, conf.intrinsics, conf.tum_step, conf.queries, thresholds)
+
+
+def _attack_scenes(conf: SfmConfig) -> dict[str, Callable[[Path], MapInputs]]:
+    """The attacker's training scenes: the map folders ``train_roots``, else the courtyards ``train_seeds``
+    (rendered like the audited one, without queries); none for a folder or TUM source without ``train_roots``."""
+    thresholds = [(float(p), float(r)) for p, r in conf.thresholds]
+    inv = conf.inversion
+    if inv.train_roots:
+        roots = {f"{i}-{Path(r).name}": Path(r) for i, r in enumerate(inv.train_roots)}
+        return {n: lambda _, r=r: folder_inputs(r, conf.classes, conf.avoid, thresholds) for n, r in roots.items()}
+    if conf.source != "synthetic":
+        return {}
+    scene = dataclasses.replace(_scene(conf), queries=0)
+    return {f"courtyard{s}": lambda root, s=s: synthetic_inputs(root, s, scene, thresholds, conf.avoid)
+            for s in inv.train_seeds}  # fmt: skip
+
+
+def _attacker(conf: SfmConfig, matcher: Matcher, out_dir: Path) -> tuple[MapAttacker | None, str]:
+    """The fixed attacker of ``conf.inversion``, or None and why there is none."""
+    if not conf.inversion.enabled:
+        return None, "disabled (benchmark.inversion.enabled=false)"
+    scenes = _attack_scenes(conf)
+    if not scenes:
+        why = f"source={conf.source} has no training scenes: give benchmark.inversion.train_roots=[map folders]"
+        log.warning("inversion skipped: %s", why)
+        return None, why
+    return map_attacker(conf.inversion, scenes, conf.max_keypoints, matcher, conf.map, out_dir), ""
 
 
 def _scalars(summary: dict[str, Any]) -> dict[str, float]:
@@ -110,7 +154,7 @@ def _aggregate(runs: list[dict[str, float]]) -> dict[str, Any]:
         "rotation_error",
         "position_error",
     ),  # fmt: skip
-    table_keys=STATS + ("pose@", "localized", "localization@"),
+    table_keys=STATS + ("pose@", "localized", "localization@") + INVERSION_COLUMNS,
     matches=True,
 )
 def run_sfm(cache: FeatureCache, conf: SfmConfig, out_dir: Path, matcher: Matcher) -> BenchmarkResult:
@@ -119,10 +163,18 @@ def run_sfm(cache: FeatureCache, conf: SfmConfig, out_dir: Path, matcher: Matche
     inputs = _inputs(conf, out_dir)
     method = getattr(cache.extractor, "method", None)
     prep = prepare_map(inputs, cache, matcher, out_dir, conf.map, metric=getattr(method, "metric", "l2"))
+    detector = conf.inversion.detector() if conf.inversion.enabled else None  # a missing model fails before training
+    attacker, skipped_inversion = _attacker(conf, matcher, out_dir)
     rows, summaries = [], []
     for r in tqdm(range(conf.runs), desc="mapping", unit="run"):
         run_dir = out_dir / f"run{r}"
-        _, summary = reconstruct(prep, conf.map, run_dir, conf.map.seed + r)
+        rec, summary = reconstruct(prep, conf.map, run_dir, conf.map.seed + r)
+        if attacker is not None and rec is not None:
+            try:
+                summary.update(audit_run(attacker, rec, prep.features, inputs, detector))
+            except ConfigError as exc:  # e.g. another descriptor than the attacker's: this method is not audited
+                log.warning("inversion skipped: %s", exc)
+                attacker, skipped_inversion = None, str(exc)
         write_summary(run_dir, summary)
         summaries.append(summary)
         rows.append({"run": r, **_scalars(summary)})
@@ -135,5 +187,6 @@ def run_sfm(cache: FeatureCache, conf: SfmConfig, out_dir: Path, matcher: Matche
         "skipped": prep.skipped,
         "failures": [s["failure"] for s in summaries if "failure" in s],
         "unregistered": [s["unregistered"] for s in summaries],
+        "inversion": skipped_inversion or {"attack_views": attacker.views, "steps": attacker.options.steps},
     }
     return BenchmarkResult(metrics, rows, {}, info)

@@ -9,6 +9,7 @@ import logging
 from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from omegaconf import OmegaConf
 
@@ -20,27 +21,35 @@ from .inversion import AttackSample, InversionModule, SparseFeatureDataset
 
 log = logging.getLogger("semavoid.eval")
 
-__all__ = ["attacker_extractor", "check_channels", "fixed_attack", "fixed_budgets", "reset"]
+__all__ = ["features_spec", "attacker_extractor", "check_channels", "fixed_attack", "fixed_budgets", "reset"]
 
 # one fixed attack per key in this process: the compared methods of one run share it (and its checkpoint lives in
 # the folder of the first method, where a rerun finds it)
 _TRAINED: dict[str, tuple[InversionModule, float, int]] = {}
 
 
-def attacker_extractor(conf: AttackerConfig, max_keypoints: int) -> PlainExtractor:
-    """The fixed attacker's feature method: ``conf/features/<attacker_features>.yaml`` (or a ``.yaml`` path) merged
-    with ``attacker_overrides``; its ``${benchmark.max_keypoints}`` resolves to ``max_keypoints``."""
-    name = conf.attacker_features
+def features_spec(name: str, overrides: Mapping[str, Any] | None, max_keypoints: int) -> dict[str, Any]:
+    """A feature method's config: ``conf/features/<name>.yaml`` (or a ``.yaml`` path) merged with ``overrides``;
+    its ``${benchmark.max_keypoints}`` resolves to ``max_keypoints``.
+
+    Raises:
+        ConfigError: ``name`` is neither.
+    """
     path = Path(name)
     if not (path.suffix in (".yaml", ".yml") and path.is_file()):
         res = resources.files("semavoid.conf").joinpath("features", f"{name}.yaml")
         if not res.is_file():
-            raise ConfigError(f"benchmark.attacker_features={name!r} is neither conf/features/<name> nor a .yaml file")
+            raise ConfigError(f"attacker_features={name!r} is neither conf/features/<name> nor a .yaml file")
         path = Path(str(res))
     root = OmegaConf.create({"benchmark": {"max_keypoints": max_keypoints}})
-    root.features = OmegaConf.merge(OmegaConf.load(path), conf.attacker_overrides or {})
-    spec = OmegaConf.to_container(root, resolve=True)["features"]
-    return PlainExtractor(build_features(spec))
+    root.features = OmegaConf.merge(OmegaConf.load(path), overrides or {})
+    return OmegaConf.to_container(root, resolve=True)["features"]
+
+
+def attacker_extractor(conf: AttackerConfig, max_keypoints: int) -> PlainExtractor:
+    """The fixed attacker's feature method: :func:`features_spec` of ``attacker_features`` and
+    ``attacker_overrides``."""
+    return PlainExtractor(build_features(features_spec(conf.attacker_features, conf.attacker_overrides, max_keypoints)))
 
 
 def fixed_budgets(conf: AttackerConfig, budgets: Mapping[str, float], budget_name: str) -> tuple[str, list[float]]:

@@ -41,3 +41,34 @@ map:
   ransac_max_error: 4.0
   seed: 0
   overwrite: false
+# map inversion (docs/maps.md): one attacker trained on the maps of other scenes made with attacker_features (the
+# paper's fixed protocol), every run's map of every method reconstructed by it; the table reports the error on the
+# avoided class over the error elsewhere (error_ratio: higher hides the class better) and the MAE inside / outside
+inversion:
+  enabled: true
+  attacker_features: demo_teacher
+  attacker_overrides: null
+  # courtyards the attacker trains on (source=synthetic; never `seed`)
+  train_seeds: [1, 2, 3, 4]
+  # map folders of other scenes to train on instead (any source; needed for folder and tum)
+  train_roots: []
+  # mean (one descriptor per 3D point, InvSfM's maps) | observation
+  mode: mean
+  # observed | in_view
+  visibility: observed
+  max_points: null
+  # append each point's RGB, as COLMAP stores it
+  colour: true
+  # [H, W] every view is inverted at (multiples of 2**depth)
+  size: [72, 96]
+  steps: 600
+  batch_size: 4
+  lr: 0.002
+  base_channels: 16
+  depth: 3
+  seed: 0
+  # the paper's person probe on the reconstructions: an ultralytics detection model (e.g. yolov8x.pt; "" = none)
+  yolo_weights: ""
+  yolo_confidence: 0.25
+  yolo_device: cpu
+  cpu_nms_fallback: false

@@ -49,9 +49,12 @@ class Matcher(Identified, ABC):
 
     Attributes:
         name: the registered name (``conf/matcher/<name>.yaml``).
+        config: the ``matcher`` config :func:`build_matcher` made it from (None for one built directly), so that
+            the same matcher can be built for another feature method.
     """
 
     name: ClassVar[str]
+    config: dict[str, Any] | None = None
 
     @abstractmethod
     def match(self, f0: Features, f1: Features, size0: ImageSize, size1: ImageSize) -> np.ndarray:
@@ -170,4 +173,6 @@ def build_matcher(
     conf = dict(conf or {"name": "mnn"})
     name = conf.get("name")
     schema, build = MATCHERS.lookup(name)
-    return build(validated_config(schema, conf, f"matcher {name}"), method, dict(spec or {}))
+    matcher = build(validated_config(schema, conf, f"matcher {name}"), method, dict(spec or {}))
+    matcher.config = conf
+    return matcher

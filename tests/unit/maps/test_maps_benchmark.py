@@ -19,8 +19,8 @@ def _cfg(tmp_path, *overrides):
 
 @pytest.mark.slow
 def test_sfm_compares_methods_over_runs(tmp_path):
-    cfg = _cfg(tmp_path, "benchmark.views=8", "benchmark.queries=1", "benchmark.runs=2",
-               "benchmark.max_keypoints=512", "compare=[sift,sift+SN]")  # fmt: skip
+    cfg = _cfg(tmp_path, "benchmark.views=8", "benchmark.queries=1", "benchmark.runs=2", "benchmark.max_keypoints=512",
+               "benchmark.inversion.enabled=false", "compare=[sift,sift+SN]")  # fmt: skip
     flats = evaluate(cfg)
     assert set(flats) == {"SIFT", "SIFT+SN(oracle)"}
     for label, m in flats.items():
@@ -36,6 +36,38 @@ def test_sfm_compares_methods_over_runs(tmp_path):
     assert "points_on_class_range" in table and "pose@0.25m,2deg" in table
 
 
+@pytest.mark.slow
+def test_sfm_inverts_every_map_with_one_attacker_trained_on_other_courtyards(tmp_path, monkeypatch):
+    from semavoid.maps import sfm_inversion
+
+    trained = []
+    real = sfm_inversion.train_map_attacker
+    monkeypatch.setattr(sfm_inversion, "train_map_attacker", lambda *a, **k: trained.append(a) or real(*a, **k))
+    sfm_inversion.reset()
+    # 16 views: fewer leave the demo teacher's 512 keypoints too few verified pairs on courtyard 1
+    small = ["benchmark.views=16", "benchmark.queries=0", "benchmark.runs=1", "benchmark.max_keypoints=512",
+             "benchmark.inversion.train_seeds=[1]", "benchmark.inversion.steps=2",
+             "benchmark.inversion.base_channels=4", "compare=[demo_teacher,demo_student,orb]"]  # fmt: skip
+    flats = evaluate(_cfg(tmp_path, *small))
+    assert len(trained) == 1 and len(trained[0][0]) == 1  # one attacker, on the one training courtyard's map
+    for label in ("demo-teacher", "demo-student"):
+        m = flats[label]
+        assert m["inversion_mae_in"] > 0 and m["inversion_mae_out"] > 0 and m["inversion_error_ratio"] > 0, label
+        summary = json.loads((tmp_path / label / "run0" / "summary.json").read_text())
+        assert summary["inversion_error_ratio"] == pytest.approx(m["inversion_error_ratio"])
+    # ORB's 256-bit descriptors are not what the attacker reads: that method's maps are left out, saying why
+    assert "inversion_error_ratio" not in flats["ORB"]
+    info = json.loads((tmp_path / "ORB" / "info.json").read_text())
+    assert "dim descriptors" in str(info)
+    assert "inversion_error_ratio" in (tmp_path / "comparison.md").read_text()
+    # a rerun in a new process reuses the attacker's checkpoint (the maps themselves are made again)
+    ckpt = tmp_path / "demo-teacher" / "attacker" / "attack.ckpt"
+    stamp = ckpt.stat().st_mtime_ns
+    sfm_inversion.reset()
+    again = evaluate(_cfg(tmp_path, *small))
+    assert ckpt.stat().st_mtime_ns == stamp and "inversion_error_ratio" in again["demo-student"]
+
+
 def test_sfm_config_is_checked_before_any_work():
     bench = get_benchmark("sfm")
     with pytest.raises(ConfigError, match="source must be one of"):
@@ -46,6 +78,12 @@ def test_sfm_config_is_checked_before_any_work():
         benchmark_config(bench, {"runz": 3})
     with pytest.raises(ConfigError, match="map.mapper"):
         benchmark_config(bench, {"map": {"mapper": "hierarchical"}})
+    with pytest.raises(ConfigError, match="audited courtyard 0"):
+        benchmark_config(bench, {"inversion": {"train_seeds": [0, 1]}})
+    with pytest.raises(ConfigError, match="multiple of 8"):
+        benchmark_config(bench, {"inversion": {"size": [70, 96]}})
+    with pytest.raises(ConfigError, match="unknown option"):
+        benchmark_config(bench, {"inversion": {"stepz": 3}})
 
 
 def test_tum_source_reads_frames_and_inverts_the_trajectory(tmp_path):

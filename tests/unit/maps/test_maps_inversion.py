@@ -156,3 +156,25 @@ def test_colour_appends_the_points_rgb(hand_map):
     assert out[1].shape == (7,) and out[1].dtype == np.float32
     np.testing.assert_allclose(out[1][4:], [1.0, 0.0, 0.2], atol=1e-6)
     np.testing.assert_allclose(out[1][:4], point_descriptors(rec, feats)[1])
+
+
+def test_the_person_probe_runs_on_the_reconstructions_and_on_the_originals(tiny_maps):
+    """A detector that finds every person in the originals (their mask boxes) and none in anything else."""
+    import cv2
+
+    from semavoid.maps.inversion import InversionOptions, audit_maps, train_map_attacker
+    from semavoid.privacy.probes import mask_boxes
+
+    opts = InversionOptions(size=[48, 64], steps=2, batch_size=2, base_channels=4)
+    audited = tiny_maps[0]
+    truth = {}
+    for name, image in audited.images.items():
+        small = cv2.resize(image, (64, 48), interpolation=cv2.INTER_AREA)
+        mask = cv2.resize(audited.masks[name].astype(np.uint8), (64, 48), interpolation=cv2.INTER_NEAREST)
+        truth[small.tobytes()] = mask_boxes(mask.astype(bool))
+    assert sum(len(b) for b in truth.values()) > 0
+    oracle = lambda image: truth.get(np.ascontiguousarray(image).tobytes(), np.zeros((0, 4)))  # noqa: E731
+    r = audit_maps(train_map_attacker([tiny_maps[1]], opts), {"map": audited}, oracle)["map"]
+    assert r["yolo_recall_original"] == 1.0 and r["yolo_precision_original"] == 1.0
+    assert r["yolo_recall"] == 0.0 and math.isnan(r["yolo_precision"])  # nothing found in the reconstructions
+    assert "yolo_recall" not in audit_maps(train_map_attacker([tiny_maps[1]], opts), {"map": audited})["map"]
