@@ -11,6 +11,7 @@ filtered by the exact masks (``demo_teacher+SN``, an oracle) are audited too: th
 fires on people, under the same attacker (``--no-oracle`` leaves them out).
 
     python benchmarks/bench_map_inversion.py --out DIR [--train-seeds 4-27] [--audit-seeds 0-3] [--steps 4000]
+        [--size 72,96]
 """
 
 from __future__ import annotations
@@ -63,7 +64,8 @@ def run_budget(args: argparse.Namespace, budget: str) -> dict[str, dict]:
     methods = (*METHODS, ORACLE) if args.protocol == "fixed" and not args.no_oracle else METHODS
     audited = {m: [v for s in seeds(args.audit_seeds) if (v := the_map(args.out, m, budget, s))] for m in methods}
     trainers = {m: "demo_teacher" if args.protocol == "fixed" else m for m in methods}
-    options = dict(steps=args.steps, size=(72, 96), colour=not args.no_colour, batch_size=args.batch_size)
+    size = tuple(int(v) for v in args.size.split(","))
+    options = dict(steps=args.steps, size=size, colour=not args.no_colour, batch_size=args.batch_size)
     results = {}
     for trainer in dict.fromkeys(trainers.values()):
         train = [v for s in seeds(args.train_seeds) if (v := the_map(args.out, trainer, budget, s))]
@@ -81,6 +83,7 @@ def main() -> None:
     ap.add_argument("--protocol", choices=("fixed", "adaptive"), default="fixed")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch-size", type=int, default=4)
+    ap.add_argument("--size", default="72,96", help="H,W every view is inverted at (multiples of 8)")
     ap.add_argument("--no-colour", action="store_true", help="descriptors only, without the points' RGB")
     ap.add_argument("--no-oracle", action="store_true", help="leave out the teacher+SN(oracle) maps")
     args = ap.parse_args()
@@ -97,7 +100,7 @@ def main() -> None:
         seconds = (time.perf_counter() - w, time.process_time() - c)
         print(f"{budget}: error ratio / the teacher's: " + ", ".join(f"{m} {g:.3f}" for m, g in gaps.items())
               + f"; {seconds[0]:.0f} s wall ({seconds[1]:.0f} s CPU)")  # fmt: skip
-        (args.out / f"inversion-{budget}-{args.protocol}.json").write_text(
+        (args.out / f"inversion-{budget}-{args.protocol}-{args.size.replace(',', 'x')}-{args.steps}.json").write_text(
             json.dumps({m: {k: v for k, v in r.items() if k != "per_view"} for m, r in res.items()}, indent=1)
         )
 

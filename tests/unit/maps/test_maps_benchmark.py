@@ -64,8 +64,8 @@ def test_sfm_inverts_every_map_with_one_attacker_trained_on_other_courtyards(tmp
     ckpt = tmp_path / "demo-teacher" / "attacker" / "attack.ckpt"
     stamp = ckpt.stat().st_mtime_ns
     sfm_inversion.reset()
-    again = evaluate(_cfg(tmp_path, *small))
-    assert ckpt.stat().st_mtime_ns == stamp and "inversion_error_ratio" in again["demo-student"]
+    again = evaluate(_cfg(tmp_path, *small[:-1], "compare=[demo_teacher]"))
+    assert ckpt.stat().st_mtime_ns == stamp and "inversion_error_ratio" in again["demo-teacher"]
 
 
 def test_sfm_config_is_checked_before_any_work():
