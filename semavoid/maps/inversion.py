@@ -228,10 +228,14 @@ def _maps(group: MapViews | Sequence[MapViews]) -> list[MapViews]:
     return [group] if isinstance(group, MapViews) else list(group)
 
 
+def _check_disjoint(train_digests: set[str] | frozenset[str], audited: Sequence[AttackSample]) -> None:
+    if any(_digest(s) in train_digests for s in audited):
+        raise DataError("an audited view is also among the attacker's training views: train on maps of other scenes")
+
+
 def _check_audited(attacker: MapAttacker, label: str, samples: Sequence[AttackSample]) -> None:
     """The audited views are none of the attacker's and have its size and input channels."""
-    if any(_digest(s) in attacker.digests for s in samples):
-        raise DataError("an audited view is also among the attacker's training views: train on maps of other scenes")
+    _check_disjoint(attacker.digests, samples)
     if samples and _one_size(samples, attacker.options.depth) != attacker.size:
         raise ConfigError(f"{label}: views of {samples[0].image.shape[:2]}, the attacker's are {attacker.size}: "
                           "give size=(H, W)")  # fmt: skip
@@ -269,12 +273,9 @@ def invert_maps(
         raise ConfigError("map inversion needs at least one map of another scene to train the attacker on")
     train_s = [s for m in attack_maps for s in opts.samples(m)]
     per_label = {k: [opts.samples(m) for m in _maps(g)] for k, g in audited.items()}
-    digests = {_digest(s) for s in train_s}
-    for per_map in per_label.values():  # before any training
-        if any(_digest(s) in digests for views in per_map for s in views):
-            raise DataError("an audited view is also among the attacker's training views: train on maps of other "
-                            "scenes")  # fmt: skip
-    _one_size([*train_s, *(s for per_map in per_label.values() for views in per_map for s in views)], opts.depth)
+    audited_s = [s for per_map in per_label.values() for views in per_map for s in views]
+    _check_disjoint({_digest(s) for s in train_s}, audited_s)  # before any training
+    _one_size([*train_s, *audited_s], opts.depth)
     attacker = _train(train_s, opts, None)
     for label, per_map in per_label.items():
         _check_audited(attacker, label, [s for views in per_map for s in views])

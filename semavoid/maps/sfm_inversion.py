@@ -37,8 +37,9 @@ __all__ = ["SfmInversionConfig", "INVERSION_KEYS", "PROBE_KEYS", "map_attacker",
 INVERSION_KEYS = ("error_ratio", "mae_in", "mae_out", "ssim_in", "ssim_out", "points_in_mask")
 PROBE_KEYS = ("yolo_recall", "yolo_precision", "yolo_recall_original", "yolo_precision_original")
 
-# one attacker per setting in this process: the compared methods of one run share it
+# one attacker per setting in this process, and one person probe per model: the compared methods of one run share them
 _TRAINED: dict[str, MapAttacker] = {}
+_DETECTORS: dict[tuple, YoloPersons] = {}
 
 
 @dataclass
@@ -78,10 +79,13 @@ class SfmInversionConfig(InversionOptions):
             check_probes(["yolo"], self.yolo_weights)
 
     def detector(self) -> YoloPersons | None:
-        """The person probe of ``yolo_weights`` (None without)."""
+        """The person probe of ``yolo_weights`` (None without), loaded once per process for all compared methods."""
         if not self.yolo_weights:
             return None
-        return YoloPersons(self.yolo_weights, self.yolo_confidence, self.cpu_nms_fallback, self.yolo_device)
+        key = (self.yolo_weights, self.yolo_confidence, self.cpu_nms_fallback, self.yolo_device)
+        if key not in _DETECTORS:
+            _DETECTORS[key] = YoloPersons(*key)
+        return _DETECTORS[key]
 
     def options(self) -> InversionOptions:
         """The attack's own options."""
@@ -116,9 +120,9 @@ def map_attacker(
     """
     extractor, spec = _features(inv, max_keypoints)
     own_matcher = build_matcher(matcher.config, extractor.method, spec)
-    memo = json.dumps({"inv": dataclasses.asdict(inv), "features": extractor.identity(), "scenes": sorted(scenes),
-                       "matcher": own_matcher.identity(), "map": dataclasses.asdict(opts), "k": max_keypoints},
-                      sort_keys=True, default=str)  # fmt: skip
+    memo = json.dumps({"attack": dataclasses.asdict(inv.options()), "features": extractor.identity(),
+                       "scenes": sorted(scenes), "matcher": own_matcher.identity(), "map": dataclasses.asdict(opts),
+                       "k": max_keypoints}, sort_keys=True, default=str)  # fmt: skip
     if memo in _TRAINED:
         return _TRAINED[memo]
     root, maps = out_dir / "attacker", []
@@ -151,5 +155,6 @@ def audit_run(
 
 
 def reset() -> None:
-    """Forget the attackers trained in this process (their checkpoints stay on disk)."""
+    """Forget the attackers trained and the probes loaded in this process (the checkpoints stay on disk)."""
     _TRAINED.clear()
+    _DETECTORS.clear()
