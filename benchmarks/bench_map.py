@@ -3,7 +3,8 @@
 COLMAP: ``pycolmap.extract_features`` (SIFT), ``match_exhaustive`` (matching and verification) and
 ``incremental_mapping``. semavoid: the feature method's extraction into features.h5, semavoid-map's matcher
 (``mnn_ratio``) into matches.h5, the database import plus COLMAP's verification, and the same incremental mapper.
-Both get the scene's known intrinsics, kept fixed, and the same thread count. Prints wall and CPU seconds of each
+Both get the folder's known intrinsics, kept fixed (without ``intrinsics.txt``: COLMAP's guess from each image's
+EXIF and size, refined by bundle adjustment), and the same thread count. Prints wall and CPU seconds of each
 stage, the ratio semavoid / COLMAP, and both maps' statistics (and, on the embedded courtyard, their pose errors).
 
     python benchmarks/bench_map.py [--features demo_teacher] [--images DIR] [--max-keypoints 512] [--threads 2]
@@ -26,7 +27,7 @@ from semavoid.eval.core.cache import FeatureCache
 from semavoid.eval.matching.matchers import build_matcher
 from semavoid.features import PlainExtractor, build_features
 from semavoid.maps.build import MapOptions, prepare_map
-from semavoid.maps.colmap import run_mapper
+from semavoid.maps.colmap import reader_options, run_mapper
 from semavoid.maps.folder import read_map_folder, write_scene
 from semavoid.maps.scene import render_multiview_scene
 from semavoid.maps.stages import extract_all
@@ -46,8 +47,7 @@ def colmap_sift(inputs, work: Path, max_keypoints: int, threads: int) -> tuple[d
     """COLMAP's SIFT pipeline; stage times and the largest model."""
     times: dict = {}
     db = work / "colmap.db"
-    reader = pycolmap.ImageReaderOptions()
-    reader.camera_model, reader.camera_params = "PINHOLE", ",".join(map(str, inputs.intrinsics))
+    reader = reader_options(inputs.intrinsics)  # as semavoid-map imports the images
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = threads
     extraction.sift.max_num_features = max_keypoints
@@ -58,7 +58,8 @@ def colmap_sift(inputs, work: Path, max_keypoints: int, threads: int) -> tuple[d
         pycolmap.match_exhaustive(db, device=pycolmap.Device.cpu)
     opts = pycolmap.IncrementalPipelineOptions()
     opts.num_threads, opts.random_seed = threads, 0
-    opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
+    if inputs.intrinsics is not None:
+        opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
     with timed(times, "mapping"):
         models = pycolmap.incremental_mapping(db, inputs.image_dir, work / "colmap_models", opts)
     return times, max(models.values(), key=lambda r: r.num_reg_images()) if models else None
@@ -84,8 +85,8 @@ def semavoid_map(
         with timed(times, "matching + verification"):  # the features come back from features.h5
             prep = prepare_map(inputs, cache, matcher, out, opts, metric=method.metric)
     with timed(times, "mapping"):  # the mapper alone: semavoid-map's pictures and summary come after it
-        rec = run_mapper(prep.database, inputs.image_dir, out / "models", seed=0, fixed_intrinsics=True,
-                         num_threads=threads)  # fmt: skip
+        rec = run_mapper(prep.database, inputs.image_dir, out / "models", seed=0,
+                         fixed_intrinsics=inputs.intrinsics is not None, num_threads=threads)  # fmt: skip
     return times, rec, prep.features
 
 

@@ -52,8 +52,10 @@ def draw_keypoints(
 
 
 def overlay_grid(rows: Sequence[Sequence[np.ndarray]], titles: Sequence[str] = (), pad: int = 4) -> np.ndarray:
-    """Stack RGB tiles in rows (all tiles the same size) with optional column titles above."""
-    tile_h, tile_w = rows[0][0].shape[:2]
+    """Stack RGB tiles in rows with optional column titles above; every cell is as large as the largest tile, and
+    a smaller tile sits in its cell's top-left corner on white."""
+    tiles = [t for r in rows for t in r]
+    tile_h, tile_w = max(t.shape[0] for t in tiles), max(t.shape[1] for t in tiles)
     n_cols = max(len(r) for r in rows)
     head = 22 if titles else 0
     out = np.full((head + len(rows) * (tile_h + pad) + pad, n_cols * (tile_w + pad) + pad, 3), 255, np.uint8)
@@ -62,7 +64,7 @@ def overlay_grid(rows: Sequence[Sequence[np.ndarray]], titles: Sequence[str] = (
     for i, row in enumerate(rows):
         for j, tile in enumerate(row):
             y, x = head + pad + i * (tile_h + pad), pad + j * (tile_w + pad)
-            out[y : y + tile_h, x : x + tile_w] = tile
+            out[y : y + tile.shape[0], x : x + tile.shape[1]] = tile
     return out
 
 

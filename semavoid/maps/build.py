@@ -44,6 +44,8 @@ class MapOptions:
         pairs_file: hloc pairs file of ``pairs=file``.
         camera_mode: ``auto`` | ``single`` | ``per_folder`` | ``per_image`` (how images share a camera).
         mapper: ``incremental`` | ``global``.
+        mapper_options: COLMAP's options of the mapper, nested as pycolmap's ``todict()`` names them (e.g.
+            ``{mapper: {init_min_tri_angle: 24}}``; :func:`~semavoid.maps.colmap.pipeline_options`); None: COLMAP's.
         min_inliers: verified inliers a pair needs.
         ransac_max_error: verification threshold [px].
         seed: COLMAP's random seed.
@@ -55,6 +57,7 @@ class MapOptions:
     pairs_file: str = ""
     camera_mode: str = "auto"
     mapper: str = "incremental"
+    mapper_options: dict[str, Any] | None = None
     min_inliers: int = 15
     ransac_max_error: float = 4.0
     seed: int = 0
@@ -69,6 +72,8 @@ class MapOptions:
             raise ConfigError(f"map.mapper must be one of {list(colmap.MAPPERS)}, got {self.mapper!r}")
         if self.window < 1 or self.min_inliers < 1 or self.ransac_max_error <= 0:
             raise ConfigError("map.window and map.min_inliers must be >= 1 and map.ransac_max_error > 0")
+        if self.mapper_options:  # a typo fails here, before any feature is extracted
+            colmap.pipeline_options(self.mapper, self.mapper_options)
 
 
 @dataclass
@@ -180,8 +185,9 @@ def reconstruct(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tu
     """One mapping of ``prep`` with COLMAP's ``seed``: the model (``out/sparse/0``, pictures) and its summary."""
     inputs = prep.inputs
     rec = colmap.run_mapper(prep.database, inputs.image_dir, out / "models", mapper=opts.mapper, seed=seed,
-                            fixed_intrinsics=inputs.intrinsics is not None)  # fmt: skip
+                            fixed_intrinsics=inputs.intrinsics is not None, options=opts.mapper_options)  # fmt: skip
     summary: dict[str, Any] = {**prep.identity, "seed": seed, **map_statistics(rec, len(prep.names))}
+    summary["mapper"] = {"name": opts.mapper, "options": opts.mapper_options or {}}
     summary["skipped"] = prep.skipped
     summary["unregistered"] = _unregistered(rec, prep.names, prep.raw, prep.verified)
     summary["verified_pairs"] = len(prep.verified)

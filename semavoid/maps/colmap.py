@@ -23,7 +23,7 @@ log = logging.getLogger("semavoid.maps")
 
 __all__ = [
     "COLMAP_PIXEL_OFFSET", "require_pycolmap", "colmap_intrinsics", "import_database", "verify_pairs", "verified_pairs",
-    "run_mapper", "camera_mode",
+    "run_mapper", "pipeline_options", "camera_mode", "reader_options",
 ]  # fmt: skip
 
 CAMERA_MODES = ("auto", "single", "per_folder", "per_image")
@@ -47,7 +47,7 @@ def colmap_intrinsics(K: np.ndarray) -> tuple[float, float, float, float]:
     return float(K[0, 0]), float(K[1, 1]), float(K[0, 2]) + COLMAP_PIXEL_OFFSET, float(K[1, 2]) + COLMAP_PIXEL_OFFSET
 
 
-def _reader_options(intrinsics: Sequence[float] | None) -> Any:
+def reader_options(intrinsics: Sequence[float] | None) -> Any:
     """Known pinhole intrinsics ``(fx, fy, cx, cy)`` in COLMAP's convention, or COLMAP's guess from the EXIF."""
     pycolmap = require_pycolmap()
     opts = pycolmap.ImageReaderOptions()
@@ -85,7 +85,7 @@ def import_database(
         database.unlink()
     names = list(keypoints)
     pycolmap.Database.open(database).close()  # import_images needs the file
-    pycolmap.import_images(database, image_dir, camera_mode(mode), names, _reader_options(intrinsics))
+    pycolmap.import_images(database, image_dir, camera_mode(mode), names, reader_options(intrinsics))
     with pycolmap.Database.open(database) as db:
         ids = {img.name: img.image_id for img in db.read_all_images()}
         missing = [n for n in names if n not in ids]
@@ -122,6 +122,54 @@ def verified_pairs(database: Path) -> dict[tuple[str, str], int]:
     return out
 
 
+def _merge_checked(overrides: Mapping[str, Any], defaults: Mapping[str, Any], path: str) -> dict[str, Any]:
+    """``overrides`` checked against the keys of an options object's ``todict()``, enum names turned into members."""
+    out = {}
+    for key, value in overrides.items():
+        where = f"map.mapper_options.{path}{key}"
+        if key not in defaults:
+            raise ConfigError(f"{where} is not a COLMAP option; valid keys here: {sorted(defaults)}")
+        default = defaults[key]
+        if isinstance(default, dict):
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"{where} is a group of options: give a mapping, got {value!r}")
+            value = _merge_checked(value, default, f"{path}{key}.")
+        elif hasattr(type(default), "__members__"):  # a pybind11 enum, given by its name
+            members = type(default).__members__
+            if str(value) not in members:
+                raise ConfigError(f"{where} must be one of {sorted(members)}, got {value!r}")
+            value = members[str(value)]
+        out[key] = value
+    return out
+
+
+def pipeline_options(mapper: str, overrides: Mapping[str, Any] | None = None) -> Any:
+    """pycolmap's options of ``mapper`` (``IncrementalPipelineOptions`` or ``GlobalPipelineOptions``) with
+    ``overrides`` merged in: keys as the options' ``todict()`` names them, sub-options nested, enums by name, e.g.
+    ``{"mapper": {"init_min_tri_angle": 24}, "min_model_size": 5}`` (hloc's ``mapper_options``).
+
+    Raises:
+        ConfigError: an unknown key (naming the valid ones beside it), a value of the wrong type, or
+            ``random_seed`` / ``num_threads`` (``map.seed`` and the run's thread count set those).
+    """
+    pycolmap = require_pycolmap()
+    if mapper not in MAPPERS:
+        raise ConfigError(f"unknown mapper {mapper!r}; valid: {', '.join(MAPPERS)}")
+    if mapper == "global" and not hasattr(pycolmap, "global_mapping"):
+        raise ConfigError(f"mapper=global needs a pycolmap with global_mapping; {pycolmap.__version__} has none")
+    opts = pycolmap.GlobalPipelineOptions() if mapper == "global" else pycolmap.IncrementalPipelineOptions()
+    overrides = dict(overrides or {})
+    owned = sorted({"random_seed", "num_threads"} & set(overrides))
+    if owned:
+        raise ConfigError(f"map.mapper_options cannot set {owned}: map.seed and the thread count set them")
+    checked = _merge_checked(overrides, opts.todict(), "")
+    try:
+        opts.mergedict(checked)
+    except (TypeError, ValueError, AttributeError) as exc:  # pybind11's conversions: a value of the wrong type
+        raise ConfigError(f"map.mapper_options {overrides}: {exc}") from None
+    return opts
+
+
 def run_mapper(
     database: Path,
     image_dir: Path,
@@ -131,32 +179,31 @@ def run_mapper(
     seed: int = 0,
     fixed_intrinsics: bool = False,
     num_threads: int = -1,
+    options: Mapping[str, Any] | None = None,
 ) -> Any:
-    """Map the verified database; the largest model, or None when COLMAP reconstructs nothing.
+    """Map the verified database; the largest model (most images, then most points), or None when COLMAP
+    reconstructs nothing.
 
     Args:
         mapper: ``incremental`` (COLMAP's mapper) or ``global`` (GLOMAP, where the installed pycolmap has it).
         seed: COLMAP's random seed (the incremental mapper still depends on the thread schedule).
         fixed_intrinsics: keep the imported intrinsics (known cameras) out of bundle adjustment.
+        options: COLMAP's options of the mapper (:func:`pipeline_options`), applied last.
     """
     pycolmap = require_pycolmap()
-    if mapper not in MAPPERS:
-        raise ConfigError(f"unknown mapper {mapper!r}; valid: {', '.join(MAPPERS)}")
+    opts = pipeline_options(mapper)
+    opts.random_seed, opts.num_threads = int(seed), int(num_threads)
+    if fixed_intrinsics and mapper == "incremental":
+        opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
+    if options:
+        opts.mergedict(_merge_checked(options, opts.todict(), ""))
     out_dir.mkdir(parents=True, exist_ok=True)
     if mapper == "global":
-        if not hasattr(pycolmap, "global_mapping"):
-            raise ConfigError(f"mapper=global needs a pycolmap with global_mapping; {pycolmap.__version__} has none")
-        opts = pycolmap.GlobalPipelineOptions()
-        opts.random_seed, opts.num_threads = int(seed), int(num_threads)
         models = pycolmap.global_mapping(database, image_dir, out_dir, opts)
     else:
-        opts = pycolmap.IncrementalPipelineOptions()
-        opts.random_seed, opts.num_threads = int(seed), int(num_threads)
-        if fixed_intrinsics:
-            opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
         models = pycolmap.incremental_mapping(database, image_dir, out_dir, opts)
     if not models:
         return None
-    best = max(models.values(), key=lambda r: r.num_reg_images())
+    best = max(models.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
     log.info("COLMAP made %d model(s); the largest registers %d images", len(models), best.num_reg_images())
     return best

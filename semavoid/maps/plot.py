@@ -57,23 +57,36 @@ def top_view(rec: Any, on_class: set[int], path: Path, title: str = "") -> None:
     plt.close(fig)
 
 
+# an overlay tile's long side: small views are drawn twice as large, photos shrunk to about this many pixels
+_TILE = 640
+
+
 def reprojection_overlays(
     rec: Any, image_dir: Path, masks: Mapping[str, np.ndarray], path: Path, count: int = 4
 ) -> None:
     """Write a PNG grid: for ``count`` registered images, the observations of map points (yellow) and their
-    reprojections (cyan); class masks tinted red."""
+    reprojections (cyan); class masks tinted red. Images of any size: each tile is drawn at twice the size of a
+    small image, or shrunk to :data:`_TILE` pixels on its long side."""
     tiles = []
     for im in sorted((i for i in rec.images.values() if i.has_pose), key=lambda i: i.name)[:count]:
         bgr = cv2.imread(str(image_dir / im.name), cv2.IMREAD_COLOR)
         if bgr is None:
             continue
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255
         obs = [p for p in im.points2D if p.has_point3D()]
-        xy = np.array([p.xy for p in obs]).reshape(-1, 2) - COLMAP_PIXEL_OFFSET
+        xy = np.array([p.xy for p in obs]).reshape(-1, 2)  # COLMAP's pixels: scaling them needs no offset
         proj = [im.project_point(rec.points3D[p.point3D_id].xyz) for p in obs]
-        rep = np.array([q for q in proj if q is not None]).reshape(-1, 2) - COLMAP_PIXEL_OFFSET
-        tile = draw_keypoints(rgb, xy, masks.get(im.name), colour=(255, 255, 0))
-        _dots(tile, rep, scale=2)
+        rep = np.array([q for q in proj if q is not None]).reshape(-1, 2)
+        shrink = min(1.0, _TILE / max(bgr.shape[:2]))
+        scale = 2 if 2 * max(bgr.shape[:2]) <= _TILE else 1
+        mask = masks.get(im.name)
+        if shrink < 1.0:
+            size = (round(bgr.shape[1] * shrink), round(bgr.shape[0] * shrink))
+            bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+            mask = None if mask is None else cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST)
+            xy, rep = xy * shrink, rep * shrink
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255
+        tile = draw_keypoints(rgb, xy - COLMAP_PIXEL_OFFSET, mask, colour=(255, 255, 0), scale=scale)
+        _dots(tile, rep - COLMAP_PIXEL_OFFSET, scale=scale)
         tiles.append(tile)
     if tiles:
         grid = overlay_grid([tiles[i : i + 2] for i in range(0, len(tiles), 2)])

@@ -37,6 +37,8 @@ map:
   pairs_file: ""
   camera_mode: auto
   mapper: incremental
+  # COLMAP's options of the mapper, as pycolmap names them, e.g. {mapper: {init_min_tri_angle: 24}}
+  mapper_options: null
   min_inliers: 15
   ransac_max_error: 4.0
   seed: 0

@@ -211,6 +211,62 @@ def test_global_mapper_maps_the_courtyard(scene, scene_dir, tmp_path):
     assert s["registered"] == 8 and s["rotation_error_median"] < 1e-2
 
 
+def test_mapper_options_reach_colmap_and_a_typo_fails_before_mapping(scene, scene_dir, tmp_path):
+    given = {"mapper": {"init_min_tri_angle": 24, "image_selection_method": "MAX_VISIBLE_POINTS_NUM"}}
+    opts = colmap.pipeline_options("incremental", given | {"min_model_size": 5})
+    assert opts.mapper.init_min_tri_angle == 24 and opts.min_model_size == 5
+    assert opts.mapper.image_selection_method.name == "MAX_VISIBLE_POINTS_NUM"
+    assert opts.mapper.init_min_num_inliers == pycolmap.IncrementalPipelineOptions().mapper.init_min_num_inliers
+    with pytest.raises(ConfigError, match=r"mapper_options\.mapper\.init_min_tri_angl .*init_min_tri_angle"):
+        MapOptions(mapper_options={"mapper": {"init_min_tri_angl": 24}})
+    with pytest.raises(ConfigError, match="random_seed"):
+        MapOptions(mapper_options={"random_seed": 3})
+    with pytest.raises(ConfigError, match="min_model_size"):
+        MapOptions(mapper_options={"min_model_size": "many"})
+    with pytest.raises(ConfigError, match="MIN_UNCERTAINTY"):
+        MapOptions(mapper_options={"mapper": {"image_selection_method": "BEST"}})
+    with pytest.raises(ConfigError, match="group of options"):
+        MapOptions(mapper_options={"mapper": 3})
+    # in a real mapping: the pairs hold about 400 matches, and COLMAP maps no pair with fewer than min_num_matches
+    s = _map(scene, scene_dir, tmp_path / "small", queries=False, mapper_options={"min_num_matches": 10**5})
+    assert s["registered"] == 0 and "COLMAP reconstructed nothing" in s["failure"]
+    assert s["mapper"] == {"name": "incremental", "options": {"min_num_matches": 10**5}}
+    assert _map(scene, scene_dir, tmp_path / "default", queries=False)["registered"] == 8
+
+
+def test_images_of_two_sizes_map_with_a_camera_each_and_their_pictures(scene, scene_dir, tmp_path):
+    import shutil
+
+    import cv2
+
+    root = tmp_path / "sizes"
+    shutil.copytree(scene_dir, root)
+    (root / "intrinsics.txt").unlink()  # COLMAP's guess from each size, refined by bundle adjustment
+    big = [n for n in scene.names if not n.startswith("query")][::2]
+    for name in big:  # every other view 1.5x larger, its mask too
+        for sub, interp in (("images", cv2.INTER_LINEAR), ("masks", cv2.INTER_NEAREST)):
+            f = root / sub / name
+            cv2.imwrite(str(f), cv2.resize(cv2.imread(str(f), cv2.IMREAD_UNCHANGED), (288, 216), interpolation=interp))
+
+    class Scaled(ProjectedPoints):  # the exact projections, in the pixels of the larger views where they are
+        def __call__(self, image, record):
+            f = super().__call__(image, record)
+            s = image.shape[1] / scene.images[self.index[record["name"]]].shape[1]
+            return Features(((f.keypoints + 0.5) * s - 0.5).astype(np.float32), f.scores, f.descriptors)
+
+    folder = read_map_folder(root, thresholds=THRESHOLDS)
+    folder.inputs.queries = []
+    s = build_map(folder.inputs, Scaled(scene), MutualNNMatcher(), tmp_path / "map", MapOptions())
+    assert s["registered"] == 8 and s["reprojection_error"] < 0.05 and s["rotation_error_median"] < 0.1
+    rec = pycolmap.Reconstruction(tmp_path / "map" / "sparse" / "0")
+    sizes = {(c.width, c.height) for c in rec.cameras.values()}
+    assert sizes == {(192, 144), (288, 216)}
+    focal = {(c.width, c.height): c.params[0] for c in rec.cameras.values()}  # refined to the true focal lengths
+    assert abs(focal[(288, 216)] - 1.5 * scene.K[0, 0]) < 1.0 and abs(focal[(192, 144)] - scene.K[0, 0]) < 1.0
+    picture = cv2.imread(str(tmp_path / "map" / "reprojections.png"))
+    assert picture is not None and picture.shape[0] > 2 * 216  # two rows of tiles, each as large as the largest
+
+
 def test_supersampling_keeps_the_labels_and_converges():
     """A view rendered with 3x3 samples per pixel has the labels of its pixel centres, and it is nearer to a 9x9
     rendering (the area integral) than one bilinear sample per pixel is: the far walls no longer alias."""
