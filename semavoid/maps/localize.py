@@ -87,9 +87,20 @@ def _correspondences(
     return corr, sum(len(p) for p, _ in matched), len(matched)
 
 
+# COLMAP's focal length prior of an image without EXIF (ImageReaderOptions.default_focal_length_factor)
+_FOCAL_PRIOR = 1.2
+
+
 def _query_camera(camera: Any, size: tuple[int, int]) -> Any:
-    """A ``pycolmap.Camera`` of a query of ``size``; a camera of another size is a :class:`DataError`."""
+    """A ``pycolmap.Camera`` of a query of ``size``; a camera of another size is a :class:`DataError`. ``camera``
+    None: COLMAP's guess for an image it knows nothing of (``SIMPLE_RADIAL``, focal length 1.2 x the long side,
+    centred), whose focal length and distortion the pose estimation then refines."""
     pycolmap = require_pycolmap()
+    if camera is None:
+        w, h = size
+        return pycolmap.Camera(
+            model="SIMPLE_RADIAL", width=w, height=h, params=[_FOCAL_PRIOR * max(w, h), w / 2, h / 2, 0.0]
+        )
     if isinstance(camera, pycolmap.Camera):
         if (camera.width, camera.height) != tuple(size):
             raise DataError(f"{size[0]}x{size[1]} query, {camera.width}x{camera.height} camera")
@@ -105,6 +116,7 @@ class _Settings:
     top_n: int | None
     min_inliers: int
     options: Any  # pycolmap.AbsolutePoseEstimationOptions
+    estimate_camera: bool = False  # the queries' intrinsics are unknown: estimate and refine the focal length
 
 
 def _localize_one(
@@ -120,7 +132,9 @@ def _localize_one(
         return report, None
     points2D = query.keypoints[corr[:, 0]].astype(np.float64) + COLMAP_PIXEL_OFFSET
     points3D = np.array([rec.points3D[int(i)].xyz for i in corr[:, 1]], np.float64)
-    ret = pycolmap.estimate_and_refine_absolute_pose(points2D, points3D, camera, settings.options)
+    refinement = pycolmap.AbsolutePoseRefinementOptions()
+    refinement.refine_focal_length = refinement.refine_extra_params = settings.estimate_camera
+    ret = pycolmap.estimate_and_refine_absolute_pose(points2D, points3D, camera, settings.options, refinement)
     if ret is None:
         return report, None
     report["inliers"] = int(ret["num_inliers"])
@@ -130,6 +144,8 @@ def _localize_one(
     qx, qy, qz, qw = pose.rotation.quat
     report["success"] = True
     report["cam_from_world"] = [float(v) for v in (qw, qx, qy, qz, *pose.translation)]
+    if settings.estimate_camera:
+        report["camera"] = [float(v) for v in camera.params]  # refined in place: SIMPLE_RADIAL (f, cx, cy, k)
     return report, (pose.rotation.matrix(), np.asarray(pose.translation, float))
 
 
@@ -167,14 +183,17 @@ def _truth_metrics(
 
 
 def _camera(rec: Any, camera: Any) -> Any:
-    """``camera`` checked: a ``pycolmap.Camera``, 4 pinhole intrinsics, or (None) the map's camera if all are alike."""
+    """``camera`` checked: a ``pycolmap.Camera``, 4 pinhole intrinsics, or (None) the map's camera if all are alike,
+    else None: each query's camera is estimated."""
     pycolmap = require_pycolmap()
     if camera is None:
         cams = list(rec.cameras.values())
         # COLMAP's camera_mode=auto gives each image a camera of its own, all alike when the intrinsics were known
-        if not cams or any(c.model != cams[0].model or not np.array_equal(c.params, cams[0].params) for c in cams):
-            raise ConfigError(f"the map has {len(cams)} different cameras; give the queries' camera or intrinsics")
-        return cams[0]
+        if cams and all(c.model == cams[0].model and np.array_equal(c.params, cams[0].params) for c in cams):
+            return cams[0]
+        log.info("the map's %d cameras differ and the queries' is not given: each query's focal length and "
+                 "distortion are estimated with its pose", len(cams))  # fmt: skip
+        return None
     if isinstance(camera, pycolmap.Camera):
         return camera
     params = np.asarray(camera, float).ravel() if isinstance(camera, Sequence | np.ndarray) else np.zeros(0)
@@ -236,7 +255,9 @@ def localize_queries(
         query_sizes: name -> ``(W, H)`` of each query.
         matcher: matches a query's features against each map image's.
         camera: the queries' ``pycolmap.Camera``, or pinhole ``(fx, fy, cx, cy)`` in COLMAP's convention (as
-            ``intrinsics.txt``), or None: the map's camera when all its cameras are alike.
+            ``intrinsics.txt``), or None: the map's camera when all its cameras are alike, else (a map of estimated
+            cameras) each query's focal length and radial distortion are estimated with its pose, from COLMAP's
+            prior for an image without EXIF (reported as the query's ``camera``).
         truth: name -> ground-truth ``cam_from_world`` ``(R (3,3), t (3,))`` of the map images and of the queries;
             the map goes into the truth's frame by the Sim(3) of :func:`~semavoid.maps.stats.align_sim3`.
         thresholds: ``(position, rotation [deg])`` pairs of the recall.
@@ -270,7 +291,8 @@ def localize_queries(
         raise DataError(f"{len(missing)} queries have no (W, H) in query_sizes, e.g. {missing[0]}")
     options = pycolmap.AbsolutePoseEstimationOptions()
     options.ransac.max_error, options.ransac.random_seed = float(max_error), int(seed)
-    settings = _Settings(matcher, top_n, int(min_inliers), options)
+    options.estimate_focal_length = camera is None
+    settings = _Settings(matcher, top_n, int(min_inliers), options, estimate_camera=camera is None)
     index = _map_images(rec, map_features)
     reports, poses = _localize_all(query_features, query_sizes, index, rec, camera, settings)
     n = len(reports)

@@ -3,7 +3,8 @@
 Layout (hloc's ``match_features``): one group per pair, ``<name0>/<name1>`` with ``/`` in a name replaced by ``-``,
 holding ``matches0`` (int16 ``(N0,)``: the index in image 1 of each keypoint of image 0, -1 when unmatched) and
 ``matching_scores0`` (float16 ``(N0,)``, 0 when unmatched). The file attribute ``semavoid_identity`` records the
-matcher and the features it matched; a group is complete only once fully written, so an interrupted run resumes.
+matcher and the features it matched; a group is complete only once fully written, so an interrupted run resumes,
+and records a digest of the two images' features, so a pair whose images were extracted anew is matched again.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ __all__ = ["MAX_HLOC_KEYPOINTS", "pair_key", "open_matches", "write_matches", "r
 # hloc stores matches0 as int16: an image with more keypoints cannot be indexed
 MAX_HLOC_KEYPOINTS = int(np.iinfo(np.int16).max)
 _DONE = "semavoid_complete"
+_FEATURES = "semavoid_features"
 
 
 def pair_key(name0: str, name1: str) -> str:
@@ -33,13 +35,16 @@ def open_matches(path: str | Path, identity: str, *, overwrite: bool = False) ->
     return open_features(path, identity, overwrite=overwrite, hint="use another output folder, or overwrite=true")
 
 
-def write_matches(f: h5py.File, name0: str, name1: str, pairs: np.ndarray, scores: np.ndarray, n0: int) -> None:
+def write_matches(
+    f: h5py.File, name0: str, name1: str, pairs: np.ndarray, scores: np.ndarray, n0: int, features: str = ""
+) -> None:
     """Write the matches of one pair.
 
     Args:
         pairs: ``(M,2)`` indices ``(i0, i1)``.
         scores: ``(M,)`` a score per match (higher is better).
         n0: keypoints of image 0.
+        features: a digest of the two images' features (:func:`has_matches` compares it).
     """
     if n0 > MAX_HLOC_KEYPOINTS:
         raise DataError(
@@ -56,14 +61,17 @@ def write_matches(f: h5py.File, name0: str, name1: str, pairs: np.ndarray, score
     g = f.create_group(key)
     g.create_dataset("matches0", data=matches0)
     g.create_dataset("matching_scores0", data=scores0)
+    g.attrs[_FEATURES] = features
     g.attrs[_DONE] = True
     f.flush()
 
 
-def has_matches(f: h5py.File, name0: str, name1: str) -> bool:
-    """Whether the pair has a completely written group."""
+def has_matches(f: h5py.File, name0: str, name1: str, features: str = "") -> bool:
+    """Whether the pair has a completely written group, of the features of digest ``features`` when given."""
     key = pair_key(name0, name1)
-    return key in f and bool(f[key].attrs.get(_DONE, False))
+    if key not in f or not bool(f[key].attrs.get(_DONE, False)):
+        return False
+    return not features or f[key].attrs.get(_FEATURES, "") == features
 
 
 def read_matches(f: h5py.File, name0: str, name1: str) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,7 @@ cached in its hloc-layout file so an interrupted run resumes."""
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -20,7 +21,7 @@ from .matches import MAX_HLOC_KEYPOINTS, has_matches, open_matches, read_matches
 
 log = logging.getLogger("semavoid.maps")
 
-__all__ = ["extract_all", "match_all", "match_scores"]
+__all__ = ["extract_all", "match_all", "match_scores", "features_digest"]
 
 Size = tuple[int, int]
 
@@ -68,6 +69,13 @@ def match_scores(f0: Features, f1: Features, pairs: np.ndarray, metric: str) -> 
     return (d0 * d1).sum(0) / np.maximum(np.linalg.norm(d0, axis=0) * np.linalg.norm(d1, axis=0), 1e-12)
 
 
+def features_digest(feats: Features) -> str:
+    """A short digest of an image's keypoints and descriptors: what its matches were computed from."""
+    h = hashlib.sha1(np.ascontiguousarray(feats.keypoints).tobytes())
+    h.update(np.ascontiguousarray(feats.descriptors).tobytes())
+    return h.hexdigest()[:16]
+
+
 def match_all(
     feats: Mapping[str, Features],
     sizes: Mapping[str, Size],
@@ -77,12 +85,15 @@ def match_all(
     identity: str,
     out: Path,
 ) -> dict[tuple[str, str], np.ndarray]:
-    """Matches of every pair, in ``matches.h5`` (pairs already there are read back, not matched again)."""
+    """Matches of every pair, in ``matches.h5``: a pair already there is read back, unless either image's features
+    changed since (an edited image extracted anew), then it is matched again."""
     result = {}
+    digest = {n: features_digest(feats[n]) for n in {n for pair in pairs for n in pair}}
     with open_matches(out / "matches.h5", identity) as f:
         for a, b in tqdm(pairs, desc="matches", unit="pair"):
-            if not has_matches(f, a, b):
+            stamp = f"{digest[a]}:{digest[b]}"
+            if not has_matches(f, a, b, stamp):
                 m = np.asarray(matcher.match(feats[a], feats[b], sizes[a], sizes[b]), np.int64).reshape(-1, 2)
-                write_matches(f, a, b, m, match_scores(feats[a], feats[b], m, metric), len(feats[a]))
+                write_matches(f, a, b, m, match_scores(feats[a], feats[b], m, metric), len(feats[a]), stamp)
             result[(a, b)] = read_matches(f, a, b)[0]
     return result

@@ -17,7 +17,7 @@ from semavoid.maps.build import MapOptions, build_map
 from semavoid.maps.folder import read_map_folder, write_scene
 from semavoid.maps.matches import MAX_HLOC_KEYPOINTS, open_matches, pair_key, read_matches, write_matches
 from semavoid.maps.pairs import make_pairs, read_pairs, sequential_pairs, write_pairs
-from semavoid.maps.stages import match_scores
+from semavoid.maps.stages import match_all, match_scores
 from semavoid.maps.stats import align_sim3, class_statistics
 from tests.fixtures.maps import ProjectedPoints, tiny_scene
 
@@ -70,6 +70,29 @@ def test_matches_round_trip_in_hlocs_layout(tmp_path):
         open_matches(tmp_path / "m.h5", "another matcher")
     with open_matches(tmp_path / "m.h5", "id") as f, pytest.raises(DataError, match="int16"):
         write_matches(f, "c", "d", np.zeros((0, 2), int), np.zeros(0), MAX_HLOC_KEYPOINTS + 1)
+
+
+def test_a_pair_is_matched_again_when_its_features_change(tmp_path):
+    def features(n, seed):
+        rng = np.random.default_rng(seed)
+        d = rng.normal(size=(8, n)).astype(np.float32)
+        return Features(rng.uniform(0, 50, (n, 2)).astype(np.float32), np.ones(n, np.float32), d)
+
+    class Counting(MutualNNMatcher):
+        calls = 0
+
+        def match(self, *args):
+            Counting.calls += 1
+            return super().match(*args)
+
+    sizes, pairs = {"a": (64, 64), "b": (64, 64)}, [("a", "b")]
+    five = {"a": features(5, 0), "b": features(5, 0)}
+    assert len(match_all(five, sizes, pairs, Counting(), "l2", "id", tmp_path)[("a", "b")]) == 5
+    match_all(five, sizes, pairs, Counting(), "l2", "id", tmp_path)
+    assert Counting.calls == 1  # the same features: read back from matches.h5
+    three = {"a": features(3, 1), "b": features(3, 1)}  # the images extracted anew, e.g. after an edit
+    again = match_all(three, sizes, pairs, Counting(), "l2", "id", tmp_path)[("a", "b")]
+    assert Counting.calls == 2 and len(again) == 3 and again.max() < 3
 
 
 def test_match_scores_are_descriptor_similarities():

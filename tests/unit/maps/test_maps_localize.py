@@ -147,3 +147,16 @@ def test_bad_inputs_are_named_or_skipped(courtyard):
         localize_queries(courtyard.rec, courtyard.features, {}, {}, MutualNNMatcher(), [1.0, 2.0])
     with pytest.raises(ConfigError, match="max_error"):
         courtyard.localize(max_error=0)
+
+
+def test_a_map_of_estimated_cameras_localizes_its_queries_with_estimated_focal_lengths(tmp_path):
+    scene = tiny_scene()
+    root = write_scene(scene, tmp_path / "scene")
+    (root / "intrinsics.txt").unlink()  # COLMAP guesses every camera, and bundle adjustment refines each its own way
+    folder = read_map_folder(root, thresholds=THRESHOLDS)
+    s = build_map(folder.inputs, ProjectedPoints(scene), MutualNNMatcher(), tmp_path / "map", MapOptions())
+    rec = pycolmap.Reconstruction(tmp_path / "map" / "sparse" / "0")
+    assert len({tuple(c.params) for c in rec.cameras.values()}) > 1  # no one camera the queries could take
+    assert s["registered"] == 8 and s["localized"] == 1.0 and s["localization@0.25m,2deg"] == 1.0
+    for report in s["localization"]["per_query"].values():  # the true focal length, from COLMAP's 1.2 x 192 prior
+        assert abs(report["camera"][0] - scene.K[0, 0]) < 1.0 and report["rotation_error"] < 0.1
