@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,10 +25,11 @@ from ..features.h5 import identity_json
 from ..utils import json_number
 from . import colmap
 from .localize import DEFAULT_THRESHOLDS, localize_queries
+from .matches import OVERWRITE_HINT
 from .pairs import make_pairs, write_pairs
 from .plot import reprojection_overlays, top_view
 from .stages import Size, extract_all, match_all
-from .stats import class_statistics, map_statistics, observed_on_class, pose_errors
+from .stats import class_statistics, map_statistics, observed_on_class, pose_errors, pose_key
 
 log = logging.getLogger("semavoid.maps")
 
@@ -181,6 +183,21 @@ def _failure(prep: PreparedMap, min_inliers: int) -> str:
     )
 
 
+def _nothing_found(inputs: MapInputs, queries: int) -> dict[str, Any]:
+    """The figures of a map that reconstructed nothing: no point on the class, no view posed, no query localised
+    (so a benchmark's medians count a failed run; the error medians stay absent)."""
+    out: dict[str, Any] = {}
+    if inputs.masks:
+        out |= {"points_on_class": 0, "points_mostly_on_class": 0, "observations_on_class": 0, "per_image": {}}
+    if any(n in inputs.truth for n in inputs.names):
+        out |= {"aligned": 0, **{pose_key("pose", p, r): 0.0 for p, r in inputs.thresholds}}
+    if inputs.queries:
+        out |= {"queries": queries, "localized": 0.0, "localization": {"per_query": {}, "skipped": []}}
+        if inputs.truth:
+            out |= {pose_key("localization", p, r): 0.0 for p, r in inputs.thresholds or DEFAULT_THRESHOLDS}
+    return out
+
+
 def reconstruct(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tuple[Any, dict[str, Any]]:
     """One mapping of ``prep`` with COLMAP's ``seed``: the model (``out/sparse/0``, pictures) and its summary."""
     inputs = prep.inputs
@@ -193,6 +210,7 @@ def reconstruct(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tu
     summary["verified_pairs"] = len(prep.verified)
     if rec is None:
         summary["failure"] = _failure(prep, opts.min_inliers)
+        summary.update(_nothing_found(inputs, sum(q in prep.features for q in inputs.queries)))
         return None, summary
     (out / "sparse" / "0").mkdir(parents=True, exist_ok=True)
     rec.write(out / "sparse" / "0")
@@ -244,12 +262,15 @@ def build_map(
     """
     out = Path(out)
     if (out / "summary.json").exists() and not opts.overwrite:
-        raise ConfigError(f"{out} already holds a map (summary.json); set overwrite=true or another output folder")
-    if opts.overwrite:
-        for stage in ("features.h5", "matches.h5", "summary.json"):
+        raise ConfigError(f"{out} already holds a map (summary.json); {OVERWRITE_HINT}")
+    if opts.overwrite:  # nothing of the old map may stay beside the new one, should it reconstruct nothing
+        for stage in ("summary.json", "features.h5", "matches.h5", "pairs.txt", "database.db", "map.png",
+                      "reprojections.png"):  # fmt: skip
             (out / stage).unlink(missing_ok=True)
+        for folder in ("sparse", "models"):
+            shutil.rmtree(out / folder, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
-    with FeatureCache(out / "features.h5", extractor) as cache:
+    with FeatureCache(out / "features.h5", extractor, hint=OVERWRITE_HINT) as cache:
         prep = prepare_map(inputs, cache, matcher, out, opts, metric=metric)
     _, summary = reconstruct(prep, opts, out, opts.seed)
     write_summary(out, summary)

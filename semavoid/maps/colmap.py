@@ -195,6 +195,9 @@ def run_mapper(
     opts.random_seed, opts.num_threads = int(seed), int(num_threads)
     if fixed_intrinsics and mapper == "incremental":
         opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
+    elif fixed_intrinsics:  # GLOMAP's bundle adjustment
+        ba = opts.mapper.bundle_adjustment
+        ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
     if options:
         opts.mergedict(_merge_checked(options, opts.todict(), ""))
     out_dir.mkdir(parents=True, exist_ok=True)

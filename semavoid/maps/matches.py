@@ -23,6 +23,8 @@ __all__ = ["MAX_HLOC_KEYPOINTS", "pair_key", "open_matches", "write_matches", "r
 MAX_HLOC_KEYPOINTS = int(np.iinfo(np.int16).max)
 _DONE = "semavoid_complete"
 _FEATURES = "semavoid_features"
+#: what a refused features or matches file of a map folder tells the user to do
+OVERWRITE_HINT = "use another output folder, or map.overwrite=true to replace the map"
 
 
 def pair_key(name0: str, name1: str) -> str:
@@ -32,7 +34,7 @@ def pair_key(name0: str, name1: str) -> str:
 
 def open_matches(path: str | Path, identity: str, *, overwrite: bool = False) -> h5py.File:
     """Open (create, or append to) a matches file made with ``identity``; another identity is refused."""
-    return open_features(path, identity, overwrite=overwrite, hint="use another output folder, or overwrite=true")
+    return open_features(path, identity, overwrite=overwrite, hint=OVERWRITE_HINT)
 
 
 def write_matches(

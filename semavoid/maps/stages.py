@@ -40,7 +40,8 @@ def extract_all(
     skipped, logged and returned by name.
 
     Raises:
-        DataError: the feature method returned NaN or infinite keypoints, or more than hloc's matches can index.
+        DataError: a class mask of another size than its image; the feature method returned NaN or infinite
+            keypoints, or more than hloc's matches can index.
     """
     feats, sizes, skipped = {}, {}, []
     for name in tqdm(names, desc="features", unit="img"):
@@ -52,6 +53,11 @@ def extract_all(
             continue
         record: dict[str, Any] = {"source": file_source(path)}
         if name in masks:
+            (mh, mw), (h, w) = masks[name].shape, image.shape[:2]
+            if (mh, mw) != (h, w):
+                raise DataError(
+                    f"{name}: its class mask is {mw}x{mh} px, the image {w}x{h}: a mask has its image's size"
+                )
             record["mask"] = masks[name]
         feats[name] = cache.get(name, lambda image=image: image, record)
         sizes[name] = (image.shape[1], image.shape[0])

@@ -30,7 +30,13 @@ class FeatureCache:
         mode: ``"reuse"`` (default), or ``"overwrite"`` (start the file afresh).
     """
 
-    def __init__(self, path: str | Path | None, extractor: Extractor, mode: str = "reuse"):
+    def __init__(
+        self,
+        path: str | Path | None,
+        extractor: Extractor,
+        mode: str = "reuse",
+        hint: str = "use another output directory, or cache=overwrite to replace them",
+    ):
         if mode not in ("reuse", "overwrite"):
             raise ConfigError(f"cache mode must be 'reuse' or 'overwrite', got {mode!r}")
         self.extractor = extractor
@@ -40,6 +46,7 @@ class FeatureCache:
         self._file: h5py.File | None = None
         self.path = None if path is None else Path(path)
         self._mode = mode
+        self._hint = hint  # what the refusal of a file made with other settings tells the user to do
         self._opened = False
 
     def _open(self) -> h5py.File | None:
@@ -51,7 +58,7 @@ class FeatureCache:
             self.path,
             self.identity,
             overwrite=self._mode == "overwrite",
-            hint="use another output directory, or cache=overwrite to replace them",
+            hint=self._hint,
         )
         return self._file
 

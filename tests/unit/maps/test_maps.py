@@ -168,7 +168,7 @@ def test_sim3_alignment_recovers_a_known_similarity():
 
 def test_a_finished_map_is_refused_and_an_interrupted_one_resumes(scene, scene_dir, tmp_path):
     _map(scene, scene_dir, tmp_path / "m")
-    with pytest.raises(ConfigError, match="overwrite=true"):
+    with pytest.raises(ConfigError, match="map.overwrite=true"):
         _map(scene, scene_dir, tmp_path / "m")
     (tmp_path / "m" / "summary.json").unlink()  # as a run killed during mapping leaves it
     with h5py.File(tmp_path / "m" / "matches.h5") as f:
@@ -178,6 +178,13 @@ def test_a_finished_map_is_refused_and_an_interrupted_one_resumes(scene, scene_d
     with h5py.File(tmp_path / "m" / "matches.h5") as f:
         assert len(f) == stored
     assert _map(scene, scene_dir, tmp_path / "m", overwrite=True)["registered"] == 8
+    (tmp_path / "m" / "summary.json").unlink()
+    other = read_map_folder(scene_dir).inputs  # another feature method in the unfinished folder: refused, with the key
+    with pytest.raises(ConfigError, match="map.overwrite=true"):
+        build_map(other, ProjectedPoints(scene, n=300), MutualNNMatcher(), tmp_path / "m", MapOptions())
+    # an overwrite that reconstructs nothing leaves nothing of the old map beside its failure
+    s = _map(scene, scene_dir, tmp_path / "m", overwrite=True, mapper_options={"min_num_matches": 10**5})
+    assert "failure" in s and not (tmp_path / "m" / "sparse").exists() and not (tmp_path / "m" / "map.png").exists()
 
 
 def test_bad_inputs_are_named_not_crashed(scene, scene_dir, tmp_path):
@@ -195,6 +202,14 @@ def test_bad_inputs_are_named_not_crashed(scene, scene_dir, tmp_path):
     folder = read_map_folder(scene_dir)
     with pytest.raises(DataError, match="NaN"):
         build_map(folder.inputs, NaNs(scene), MutualNNMatcher(), tmp_path / "nan", MapOptions())
+    import cv2
+
+    small = write_scene(scene, tmp_path / "small_mask")
+    mask = small / "masks" / "view_002.png"
+    labels = cv2.imread(str(mask), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(mask), cv2.resize(labels, (96, 72), interpolation=cv2.INTER_NEAREST))
+    with pytest.raises(DataError, match=r"view_002.png: its class mask is 96x72 px, the image 192x144"):
+        _map(scene, small, tmp_path / "small_out")
 
 
 @pytest.mark.slow
@@ -205,10 +220,14 @@ def test_no_reconstruction_says_why(scene, scene_dir, tmp_path):
             rng = np.random.default_rng(self.index[record["name"]])
             return Features(f.keypoints, f.scores, rng.permutation(f.descriptors.T).T.copy())
 
-    folder = read_map_folder(scene_dir)
+    folder = read_map_folder(scene_dir, thresholds=THRESHOLDS)
     s = build_map(folder.inputs, Scrambled(scene), MutualNNMatcher(), tmp_path / "none", MapOptions(min_inliers=30))
     assert s["registered"] == 0 and "COLMAP reconstructed nothing" in s["failure"]
     assert set(s["unregistered"]) == set(folder.inputs.names)
+    # the figures of a failed map are its zeros, so that a benchmark's median over runs counts it
+    assert s["points_on_class"] == 0 and s["pose@0.05m,0.5deg"] == s["pose@0.5m,5deg"] == 0.0
+    assert s["queries"] == 2 and s["localized"] == 0.0 and s["localization@0.05m,0.5deg"] == 0.0
+    assert "rotation_error_median" not in s
 
 
 def test_semavoid_map_command_maps_the_courtyard_with_sift(scene_dir, tmp_path):
@@ -232,6 +251,9 @@ def test_semavoid_map_command_maps_the_courtyard_with_sift(scene_dir, tmp_path):
 def test_global_mapper_maps_the_courtyard(scene, scene_dir, tmp_path):
     s = _map(scene, scene_dir, tmp_path / "global", queries=False, mapper="global")
     assert s["registered"] == 8 and s["rotation_error_median"] < 1e-2
+    known = [float(v) for v in (scene_dir / "intrinsics.txt").read_text().split()]
+    for camera in pycolmap.Reconstruction(tmp_path / "global" / "sparse" / "0").cameras.values():
+        assert list(camera.params) == known  # kept fixed by GLOMAP's bundle adjustment too
 
 
 def test_mapper_options_reach_colmap_and_a_typo_fails_before_mapping(scene, scene_dir, tmp_path):
