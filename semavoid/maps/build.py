@@ -151,18 +151,36 @@ class PreparedMap:
     matcher: Matcher
 
 
+def _check_one_camera(sizes: Mapping[str, tuple[int, int]], intrinsics: Sequence[float] | None, mode: str) -> None:
+    """Refuse one camera for images of several sizes: COLMAP would skip the others (``camera_mode=single``) or map
+    them with the wrong intrinsics (``intrinsics.txt``)."""
+    by_size: dict[tuple[int, int], str] = {}
+    for name, size in sizes.items():
+        by_size.setdefault(size, name)
+    if len(by_size) < 2 or (intrinsics is None and mode != "single"):
+        return
+    seen = ", ".join(f"{n}: {w}x{h}" for (w, h), n in list(by_size.items())[:3])
+    if intrinsics is not None:
+        raise DataError(f"intrinsics.txt gives one camera, but the images come in {len(by_size)} sizes ({seen}): "
+                        "remove it to let COLMAP estimate a camera per size, or map each size on its own")  # fmt: skip
+    raise ConfigError(f"map.camera_mode=single gives every image one camera, but the images come in {len(by_size)} "
+                      f"sizes ({seen}): use map.camera_mode=auto or per_image")  # fmt: skip
+
+
 def prepare_map(
     inputs: MapInputs, cache: FeatureCache, matcher: Matcher, out: Path, opts: MapOptions, *, metric: str = "l2"
 ) -> PreparedMap:
     """Features (through ``cache``), pairs, matches (``out/matches.h5``) and the verified ``out/database.db``.
 
     Raises:
-        DataError: fewer than two readable images.
+        DataError: fewer than two readable images; ``intrinsics.txt`` for images of several sizes.
+        ConfigError: ``camera_mode=single`` for images of several sizes.
     """
     feats, sizes, skipped = extract_all(cache, inputs.image_dir, [*inputs.names, *inputs.queries], inputs.masks)
     names = [n for n in inputs.names if n in feats]
     if len(names) < 2:
         raise DataError(f"a map needs at least 2 readable images, {len(names)} of {len(inputs.names)} were")
+    _check_one_camera(sizes, inputs.intrinsics, opts.camera_mode)
     pairs = make_pairs(names, opts.pairs, opts.window, opts.pairs_file or None)
     write_pairs(out / "pairs.txt", pairs)
     identity = {"features": cache.extractor.identity(), "matcher": matcher.identity()}

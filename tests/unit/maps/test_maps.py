@@ -310,6 +310,15 @@ def test_images_of_two_sizes_map_with_a_camera_each_and_their_pictures(scene, sc
     assert abs(focal[(288, 216)] - 1.5 * scene.K[0, 0]) < 1.0 and abs(focal[(192, 144)] - scene.K[0, 0]) < 1.0
     picture = cv2.imread(str(tmp_path / "map" / "reprojections.png"))
     assert picture is not None and picture.shape[0] > 2 * 216  # two rows of tiles, each as large as the largest
+    with pytest.raises(
+        ConfigError, match=r"camera_mode=single .* 2 sizes \(view_000.png: 288x216, view_001.png: 192x144"
+    ):
+        build_map(
+            folder.inputs, Scaled(scene), MutualNNMatcher(), tmp_path / "single", MapOptions(camera_mode="single")
+        )
+    folder.inputs.intrinsics = [1.0, 1.0, 1.0, 1.0]
+    with pytest.raises(DataError, match="intrinsics.txt gives one camera, but the images come in 2 sizes"):
+        build_map(folder.inputs, Scaled(scene), MutualNNMatcher(), tmp_path / "known", MapOptions())
 
 
 def test_supersampling_keeps_the_labels_and_converges():
