@@ -64,7 +64,10 @@ def composition_error(exc: BaseException | None) -> str | None:
     """
     if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and exc.options is not None:
         group, _, name = exc.missing_cfg_file.rpartition("/")
-        return f"{group}={name}: {group} has no option {name}; options: [{', '.join(sorted(exc.options))}]"
+        line = f"{group}={name}: {group} has no option {name}; options: [{', '.join(sorted(exc.options))}]"
+        if group == "features" and name.endswith("+SN"):  # compare=[NAME+SN]'s spelling, not a features option
+            line += f"; the +SN baseline of one method is features={name.removesuffix('+SN')} sn=true"
+        return line
     cause = exc.__cause__ if isinstance(exc, ConfigCompositionException) else None
     section = getattr(cause, "parent_node", None)
     if not isinstance(cause, ConfigKeyError | ConfigAttributeError) or not isinstance(section, DictConfig):

@@ -248,6 +248,16 @@ def test_a_config_typo_ends_with_the_valid_keys_or_options(tmp_path, exe, args, 
     assert not (tmp_path / "run" / "checkpoints").exists()
 
 
+def test_a_features_option_spelled_with_sn_points_to_sn_true():
+    from hydra.errors import MissingConfigException
+
+    from semavoid.cli.common import composition_error
+
+    line = composition_error(MissingConfigException("...", "features/demo_teacher+SN", ["demo_teacher", "sift"]))
+    assert line.startswith("features=demo_teacher+SN: features has no option demo_teacher+SN; options: [")
+    assert line.endswith("the +SN baseline of one method is features=demo_teacher sn=true")
+
+
 def test_augment_defaults_live_in_one_place_and_its_typos_fail(tmp_path):
     import inspect
 
