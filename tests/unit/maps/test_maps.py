@@ -202,6 +202,15 @@ def test_bad_inputs_are_named_not_crashed(scene, scene_dir, tmp_path):
     folder = read_map_folder(scene_dir)
     with pytest.raises(DataError, match="NaN"):
         build_map(folder.inputs, NaNs(scene), MutualNNMatcher(), tmp_path / "nan", MapOptions())
+
+    class TooMany(ProjectedPoints):  # more keypoints than hloc's int16 matches0 can index
+        def __call__(self, image, record):
+            n = MAX_HLOC_KEYPOINTS + 1
+            return Features(np.zeros((n, 2), np.float32), np.ones(n, np.float32), np.zeros((32, n), np.float32))
+
+    with pytest.raises(DataError, match=f"{MAX_HLOC_KEYPOINTS + 1} keypoints, more than hloc's int16"):
+        build_map(folder.inputs, TooMany(scene), MutualNNMatcher(), tmp_path / "many", MapOptions())
+    assert not (tmp_path / "many" / "matches.h5").exists()  # refused before any pair is matched
     import cv2
 
     small = write_scene(scene, tmp_path / "small_mask")
