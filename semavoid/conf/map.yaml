@@ -31,6 +31,9 @@ map:
   min_inliers: 15
   ransac_max_error: 4.0
   seed: 0
+  # mappings of the database (seeds seed, seed + 1000, ...); the map is the one registering the most images,
+  # then holding the most points
+  attempts: 1
   # replace a finished map in `output`; an interrupted run resumes from its features.h5 and matches.h5
   overwrite: false
 # pose accuracy against poses.txt: (position in scene units, rotation in degrees) pairs

@@ -11,7 +11,7 @@ import json
 import logging
 import shutil
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ from ..utils import json_number
 from . import colmap
 from .localize import DEFAULT_THRESHOLDS, localize_queries
 from .matches import OVERWRITE_HINT
+from .options import MapInputs, MapOptions
 from .pairs import make_pairs, write_pairs
 from .plot import reprojection_overlays, top_view
 from .stages import Size, extract_all, match_all
@@ -34,71 +35,6 @@ from .stats import class_statistics, map_statistics, observed_on_class, pose_err
 log = logging.getLogger("semavoid.maps")
 
 __all__ = ["MapOptions", "MapInputs", "PreparedMap", "prepare_map", "reconstruct", "write_summary", "build_map"]
-
-
-@dataclass
-class MapOptions:
-    """How a map is made (the ``map`` options of ``semavoid-map`` and of ``+benchmark=sfm``).
-
-    Attributes:
-        pairs: ``exhaustive`` | ``sequential`` | ``file``.
-        window: images after each one that ``sequential`` pairs it with.
-        pairs_file: hloc pairs file of ``pairs=file``.
-        camera_mode: ``auto`` | ``single`` | ``per_folder`` | ``per_image`` (how images share a camera).
-        mapper: ``incremental`` | ``global``.
-        mapper_options: COLMAP's options of the mapper, nested as pycolmap's ``todict()`` names them (e.g.
-            ``{mapper: {init_min_tri_angle: 24}}``; :func:`~semavoid.maps.colmap.pipeline_options`); None: COLMAP's.
-        min_inliers: verified inliers a pair needs.
-        ransac_max_error: verification threshold [px].
-        seed: COLMAP's random seed.
-        overwrite: replace a finished map in the output folder.
-    """
-
-    pairs: str = "exhaustive"
-    window: int = 5
-    pairs_file: str = ""
-    camera_mode: str = "auto"
-    mapper: str = "incremental"
-    mapper_options: dict[str, Any] | None = None
-    min_inliers: int = 15
-    ransac_max_error: float = 4.0
-    seed: int = 0
-    overwrite: bool = False
-
-    def __post_init__(self) -> None:
-        if self.pairs not in ("exhaustive", "sequential", "file"):
-            raise ConfigError(f"map.pairs must be exhaustive, sequential or file, got {self.pairs!r}")
-        if self.camera_mode not in colmap.CAMERA_MODES:
-            raise ConfigError(f"map.camera_mode must be one of {list(colmap.CAMERA_MODES)}, got {self.camera_mode!r}")
-        if self.mapper not in colmap.MAPPERS:
-            raise ConfigError(f"map.mapper must be one of {list(colmap.MAPPERS)}, got {self.mapper!r}")
-        if self.window < 1 or self.min_inliers < 1 or self.ransac_max_error <= 0:
-            raise ConfigError("map.window and map.min_inliers must be >= 1 and map.ransac_max_error > 0")
-        if self.mapper_options:  # a typo fails here, before any feature is extracted
-            colmap.pipeline_options(self.mapper, self.mapper_options)
-
-
-@dataclass
-class MapInputs:
-    """The images of a map and what is known about them.
-
-    Attributes:
-        image_dir: folder the names are relative to.
-        names: the images to map.
-        masks: name -> bool ``(H,W)`` class mask (optional; counts points on the class, feeds ``+SN``).
-        truth: name -> ground-truth ``cam_from_world`` ``(R, t)`` (optional; pose errors).
-        intrinsics: known pinhole ``(fx, fy, cx, cy)`` of every image in COLMAP's convention, kept fixed.
-        thresholds: ``(position, rotation [deg])`` pairs of the pose accuracy.
-        queries: held-out images (features extracted, never mapped; localised against the map).
-    """
-
-    image_dir: Path
-    names: list[str]
-    masks: Mapping[str, np.ndarray] = field(default_factory=dict)
-    truth: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-    intrinsics: Sequence[float] | None = None
-    thresholds: Sequence[tuple[float, float]] = ()
-    queries: list[str] = field(default_factory=list)
 
 
 def _unregistered(rec: Any, names: list[str], raw: Mapping, verified: Mapping) -> dict[str, dict[str, int]]:
@@ -216,12 +152,36 @@ def _nothing_found(inputs: MapInputs, queries: int) -> dict[str, Any]:
     return out
 
 
+# seed offset between the attempts of one mapping, far from the benchmark's runs (seed + r)
+_ATTEMPT_SEEDS = 1000
+
+
+def _best_attempt(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tuple[Any, list[dict[str, int]]]:
+    """The largest of ``opts.attempts`` mappings (most registered images, then most points; the first on ties) and
+    what each attempt gave."""
+    recs, tried = [], []
+    for k in range(opts.attempts):
+        models = out / "models" if opts.attempts == 1 else out / "models" / f"attempt{k}"
+        rec = colmap.run_mapper(prep.database, prep.inputs.image_dir, models, mapper=opts.mapper,
+                                seed=seed + _ATTEMPT_SEEDS * k, fixed_intrinsics=prep.inputs.intrinsics is not None,
+                                options=opts.mapper_options)  # fmt: skip
+        recs.append(rec)
+        size = (0, 0) if rec is None else (rec.num_reg_images(), rec.num_points3D())
+        tried.append({"seed": seed + _ATTEMPT_SEEDS * k, "registered": size[0], "points3D": size[1]})
+    best = max(range(len(recs)), key=lambda k: (tried[k]["registered"], tried[k]["points3D"], -k))
+    if opts.attempts > 1:
+        log.info("kept attempt %d of %d: %s", best, opts.attempts, tried)
+    return recs[best], tried
+
+
 def reconstruct(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tuple[Any, dict[str, Any]]:
-    """One mapping of ``prep`` with COLMAP's ``seed``: the model (``out/sparse/0``, pictures) and its summary."""
+    """One mapping of ``prep`` with COLMAP's ``seed`` (the best of ``opts.attempts``): the model
+    (``out/sparse/0``, pictures) and its summary."""
     inputs = prep.inputs
-    rec = colmap.run_mapper(prep.database, inputs.image_dir, out / "models", mapper=opts.mapper, seed=seed,
-                            fixed_intrinsics=inputs.intrinsics is not None, options=opts.mapper_options)  # fmt: skip
+    rec, tried = _best_attempt(prep, opts, out, seed)
     summary: dict[str, Any] = {**prep.identity, "seed": seed, **map_statistics(rec, len(prep.names))}
+    if opts.attempts > 1:
+        summary["attempts"] = tried
     summary["mapper"] = {"name": opts.mapper, "options": opts.mapper_options or {}}
     summary["skipped"] = prep.skipped
     summary["unregistered"] = _unregistered(rec, prep.names, prep.raw, prep.verified)

@@ -42,6 +42,9 @@ map:
   min_inliers: 15
   ransac_max_error: 4.0
   seed: 0
+  # mappings of the database (seeds seed, seed + 1000, ...); the map is the one registering the most images,
+  # then holding the most points
+  attempts: 1
   overwrite: false
 # map inversion (docs/maps.md): one attacker trained on the maps of other scenes made with attacker_features (the
 # paper's fixed protocol), every run's map of every method reconstructed by it; the table reports the error on the

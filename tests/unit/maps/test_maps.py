@@ -330,6 +330,22 @@ def test_images_of_two_sizes_map_with_a_camera_each_and_their_pictures(scene, sc
         build_map(folder.inputs, Scaled(scene), MutualNNMatcher(), tmp_path / "known", MapOptions())
 
 
+def test_attempts_keep_the_largest_mapping(scene, scene_dir, tmp_path, monkeypatch):
+    real, seeds = colmap.run_mapper, []
+
+    def first_fails(*args, seed, **kw):  # a bad initial pair in the first attempt: nothing reconstructed
+        seeds.append(seed)
+        return None if len(seeds) == 1 else real(*args, seed=seed, **kw)
+
+    monkeypatch.setattr(colmap, "run_mapper", first_fails)
+    s = _map(scene, scene_dir, tmp_path / "a", queries=False, attempts=3, seed=7)
+    assert seeds == [7, 1007, 2007] and s["registered"] == 8 and s["seed"] == 7
+    assert [a["registered"] for a in s["attempts"]] == [0, 8, 8] and s["attempts"][1]["seed"] == 1007
+    assert pycolmap.Reconstruction(tmp_path / "a" / "sparse" / "0").num_reg_images() == 8
+    with pytest.raises(ConfigError, match="attempts must be >= 1"):
+        MapOptions(attempts=0)
+
+
 def test_supersampling_keeps_the_labels_and_converges():
     """A view rendered with 3x3 samples per pixel has the labels of its pixel centres, and it is nearer to a 9x9
     rendering (the area integral) than one bilinear sample per pixel is: the far walls no longer alias."""
