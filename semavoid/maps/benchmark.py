@@ -122,6 +122,10 @@ def _attacker(conf: SfmConfig, matcher: Matcher, out_dir: Path) -> tuple[MapAtta
     return map_attacker(conf.inversion, scenes, conf.max_keypoints, matcher, conf.map, out_dir), ""
 
 
+# what the refusal of a method folder's matches.h5 made with another matcher tells the user to do
+_HINT = "use another output directory, or benchmark.map.overwrite=true to match again"
+
+
 def _scalars(summary: dict[str, Any]) -> dict[str, float]:
     return {k: float(v) for k, v in summary.items() if isinstance(v, int | float) and not isinstance(v, bool)}
 
@@ -162,7 +166,9 @@ def run_sfm(cache: FeatureCache, conf: SfmConfig, out_dir: Path, matcher: Matche
     the map statistics (:mod:`semavoid.maps.stats`), one row per run, each run's model in ``out_dir/run<r>/``."""
     inputs = _inputs(conf, out_dir)
     method = getattr(cache.extractor, "method", None)
-    prep = prepare_map(inputs, cache, matcher, out_dir, conf.map, metric=getattr(method, "metric", "l2"))
+    if conf.map.overwrite:  # the features are the cache's (cache=overwrite); the matches are this benchmark's
+        (out_dir / "matches.h5").unlink(missing_ok=True)
+    prep = prepare_map(inputs, cache, matcher, out_dir, conf.map, metric=getattr(method, "metric", "l2"), hint=_HINT)
     detector = conf.inversion.detector() if conf.inversion.enabled else None  # a missing model fails before training
     attacker, skipped_inversion = _attacker(conf, matcher, out_dir)
     rows, summaries = [], []

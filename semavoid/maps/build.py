@@ -87,26 +87,51 @@ class PreparedMap:
     matcher: Matcher
 
 
-def _check_one_camera(sizes: Mapping[str, tuple[int, int]], intrinsics: Sequence[float] | None, mode: str) -> None:
-    """Refuse one camera for images of several sizes: COLMAP would skip the others (``camera_mode=single``) or map
-    them with the wrong intrinsics (``intrinsics.txt``)."""
+def _sizes_seen(sizes: Mapping[str, tuple[int, int]], names: Sequence[str]) -> dict[tuple[int, int], str]:
+    """The sizes among ``names``, each with the first image of that size."""
     by_size: dict[tuple[int, int], str] = {}
-    for name, size in sizes.items():
-        by_size.setdefault(size, name)
-    if len(by_size) < 2 or (intrinsics is None and mode != "single"):
-        return
-    seen = ", ".join(f"{n}: {w}x{h}" for (w, h), n in list(by_size.items())[:3])
-    if intrinsics is not None:
-        raise DataError(f"intrinsics.txt gives one camera, but the images come in {len(by_size)} sizes ({seen}): "
-                        "remove it to let COLMAP estimate a camera per size, or map each size on its own")  # fmt: skip
-    raise ConfigError(f"map.camera_mode=single gives every image one camera, but the images come in {len(by_size)} "
-                      f"sizes ({seen}): use map.camera_mode=auto or per_image")  # fmt: skip
+    for name in names:
+        by_size.setdefault(sizes[name], name)
+    return by_size
+
+
+def _check_one_camera(
+    sizes: Mapping[str, tuple[int, int]], names: Sequence[str], intrinsics: Sequence[float] | None, mode: str
+) -> None:
+    """Refuse one camera for images of several sizes: COLMAP would skip the others (``camera_mode=single``, or
+    ``per_folder`` within a folder) or map them, and localise the queries, with the wrong intrinsics
+    (``intrinsics.txt``). ``names``: the mapped images; ``sizes`` also holds the queries'."""
+
+    def listed(by_size: Mapping[tuple[int, int], str]) -> str:
+        return ", ".join(f"{n}: {w}x{h}" for (w, h), n in list(by_size.items())[:3])
+
+    if intrinsics is not None and len(every := _sizes_seen(sizes, list(sizes))) > 1:
+        raise DataError(f"intrinsics.txt gives one camera, but the images come in {len(every)} sizes "
+                        f"({listed(every)}): remove it to let COLMAP estimate the cameras, or map each size on its "
+                        "own")  # fmt: skip
+    groups = {"": list(names)} if mode == "single" else {}
+    if mode == "per_folder":
+        for name in names:
+            groups.setdefault(str(Path(name).parent), []).append(name)
+    for folder, members in groups.items():
+        if len(mapped := _sizes_seen(sizes, members)) > 1:
+            where = f"every image of {folder}/" if folder and folder != "." else "every image"
+            raise ConfigError(f"map.camera_mode={mode} gives {where} one camera, but they come in {len(mapped)} "
+                              f"sizes ({listed(mapped)}): use map.camera_mode=auto or per_image")  # fmt: skip
 
 
 def prepare_map(
-    inputs: MapInputs, cache: FeatureCache, matcher: Matcher, out: Path, opts: MapOptions, *, metric: str = "l2"
+    inputs: MapInputs,
+    cache: FeatureCache,
+    matcher: Matcher,
+    out: Path,
+    opts: MapOptions,
+    *,
+    metric: str = "l2",
+    hint: str = OVERWRITE_HINT,
 ) -> PreparedMap:
-    """Features (through ``cache``), pairs, matches (``out/matches.h5``) and the verified ``out/database.db``.
+    """Features (through ``cache``), pairs, matches (``out/matches.h5``) and the verified ``out/database.db``;
+    ``hint``: what the refusal of a matches file made with other settings tells the user to do.
 
     Raises:
         DataError: fewer than two readable images; ``intrinsics.txt`` for images of several sizes.
@@ -116,11 +141,11 @@ def prepare_map(
     names = [n for n in inputs.names if n in feats]
     if len(names) < 2:
         raise DataError(f"a map needs at least 2 readable images, {len(names)} of {len(inputs.names)} were")
-    _check_one_camera(sizes, inputs.intrinsics, opts.camera_mode)
+    _check_one_camera(sizes, names, inputs.intrinsics, opts.camera_mode)
     pairs = make_pairs(names, opts.pairs, opts.window, opts.pairs_file or None)
     write_pairs(out / "pairs.txt", pairs)
     identity = {"features": cache.extractor.identity(), "matcher": matcher.identity()}
-    raw = match_all(feats, sizes, pairs, matcher, metric, identity_json(identity | {"pairs": opts.pairs}), out)
+    raw = match_all(feats, sizes, pairs, matcher, metric, identity_json(identity | {"pairs": opts.pairs}), out, hint)
     db = out / "database.db"
     colmap.import_database(db, inputs.image_dir, {n: feats[n].keypoints for n in names}, raw,
                            mode=opts.camera_mode, intrinsics=inputs.intrinsics)  # fmt: skip
@@ -137,17 +162,15 @@ def _failure(prep: PreparedMap, min_inliers: int) -> str:
     )
 
 
-def _nothing_found(inputs: MapInputs, queries: int) -> dict[str, Any]:
-    """The figures of a map that reconstructed nothing: no point on the class, no view posed, no query localised
-    (so a benchmark's medians count a failed run; the error medians stay absent)."""
-    out: dict[str, Any] = {}
-    if inputs.masks:
-        out |= {"points_on_class": 0, "points_mostly_on_class": 0, "observations_on_class": 0, "per_image": {}}
-    if any(n in inputs.truth for n in inputs.names):
-        out |= {"aligned": 0, **{pose_key("pose", p, r): 0.0 for p, r in inputs.thresholds}}
+def _nothing_found(inputs: MapInputs, names: Sequence[str], queries: int) -> dict[str, Any]:
+    """The figures of a map that reconstructed nothing: no view posed, no query localised (so a benchmark's medians
+    count a failed run as wrong); the class counts and the error medians stay absent."""
+    truth = {n: inputs.truth[n] for n in names if n in inputs.truth}
+    pos, rot = zip(*inputs.thresholds) if inputs.thresholds else ((), ())
+    out: dict[str, Any] = pose_errors(None, truth, pos, rot)
     if inputs.queries:
         out |= {"queries": queries, "localized": 0.0, "localization": {"per_query": {}, "skipped": []}}
-        if inputs.truth:
+        if any(q in inputs.truth for q in inputs.queries):
             out |= {pose_key("localization", p, r): 0.0 for p, r in inputs.thresholds or DEFAULT_THRESHOLDS}
     return out
 
@@ -188,7 +211,7 @@ def reconstruct(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tu
     summary["verified_pairs"] = len(prep.verified)
     if rec is None:
         summary["failure"] = _failure(prep, opts.min_inliers)
-        summary.update(_nothing_found(inputs, sum(q in prep.features for q in inputs.queries)))
+        summary.update(_nothing_found(inputs, prep.names, sum(q in prep.features for q in inputs.queries)))
         return None, summary
     (out / "sparse" / "0").mkdir(parents=True, exist_ok=True)
     rec.write(out / "sparse" / "0")
@@ -241,12 +264,17 @@ def build_map(
     out = Path(out)
     if (out / "summary.json").exists() and not opts.overwrite:
         raise ConfigError(f"{out} already holds a map (summary.json); {OVERWRITE_HINT}")
-    if opts.overwrite:  # nothing of the old map may stay beside the new one, should it reconstruct nothing
+    # nothing of an old map may stay beside the new one, should it reconstruct nothing; a folder that holds no map
+    # (no summary.json, no database.db) keeps its sub-folders, whatever their names
+    if opts.overwrite and ((out / "summary.json").exists() or (out / "database.db").exists()):
         for stage in ("summary.json", "features.h5", "matches.h5", "pairs.txt", "database.db", "map.png",
                       "reprojections.png"):  # fmt: skip
             (out / stage).unlink(missing_ok=True)
         for folder in ("sparse", "models"):
             shutil.rmtree(out / folder, ignore_errors=True)
+    elif opts.overwrite:
+        for stage in ("features.h5", "matches.h5"):
+            (out / stage).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     with FeatureCache(out / "features.h5", extractor, hint=OVERWRITE_HINT) as cache:
         prep = prepare_map(inputs, cache, matcher, out, opts, metric=metric)

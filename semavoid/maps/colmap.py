@@ -122,11 +122,18 @@ def verified_pairs(database: Path) -> dict[tuple[str, str], int]:
     return out
 
 
-def _merge_checked(overrides: Mapping[str, Any], defaults: Mapping[str, Any], path: str) -> dict[str, Any]:
-    """``overrides`` checked against the keys of an options object's ``todict()``, enum names turned into members."""
+# options semavoid sets itself, at any depth of the mapper's options: map.seed and the run's thread count
+_OWNED = ("random_seed", "num_threads")
+
+
+def _merge_checked(overrides: Mapping[str, Any], defaults: Mapping[str, Any], path: str = "") -> dict[str, Any]:
+    """``overrides`` checked against the keys of an options object's ``todict()``, enum names turned into members;
+    :data:`_OWNED` keys refused."""
     out = {}
     for key, value in overrides.items():
         where = f"map.mapper_options.{path}{key}"
+        if key in _OWNED:
+            raise ConfigError(f"{where} cannot be set: map.seed and the thread count set it")
         if key not in defaults:
             raise ConfigError(f"{where} is not a COLMAP option; valid keys here: {sorted(defaults)}")
         default = defaults[key]
@@ -134,13 +141,24 @@ def _merge_checked(overrides: Mapping[str, Any], defaults: Mapping[str, Any], pa
             if not isinstance(value, Mapping):
                 raise ConfigError(f"{where} is a group of options: give a mapping, got {value!r}")
             value = _merge_checked(value, default, f"{path}{key}.")
-        elif hasattr(type(default), "__members__"):  # a pybind11 enum, given by its name
+        elif hasattr(type(default), "__members__"):  # a pybind11 enum: a member, or its name
             members = type(default).__members__
-            if str(value) not in members:
+            name = value.name if isinstance(value, type(default)) else str(value)
+            if name not in members:
                 raise ConfigError(f"{where} must be one of {sorted(members)}, got {value!r}")
-            value = members[str(value)]
+            value = members[name]
         out[key] = value
     return out
+
+
+def _merge(opts: Any, overrides: Mapping[str, Any]) -> Any:
+    """``opts`` with ``overrides`` checked (:func:`_merge_checked`) and merged in."""
+    checked = _merge_checked(overrides, opts.todict())
+    try:
+        opts.mergedict(checked)
+    except (TypeError, ValueError, AttributeError) as exc:  # pybind11's conversions: a value of the wrong type
+        raise ConfigError(f"map.mapper_options {dict(overrides)}: {exc}") from None
+    return opts
 
 
 def pipeline_options(mapper: str, overrides: Mapping[str, Any] | None = None) -> Any:
@@ -150,7 +168,7 @@ def pipeline_options(mapper: str, overrides: Mapping[str, Any] | None = None) ->
 
     Raises:
         ConfigError: an unknown key (naming the valid ones beside it), a value of the wrong type, or
-            ``random_seed`` / ``num_threads`` (``map.seed`` and the run's thread count set those).
+            ``random_seed`` / ``num_threads`` at any depth (``map.seed`` and the run's thread count set those).
     """
     pycolmap = require_pycolmap()
     if mapper not in MAPPERS:
@@ -158,16 +176,7 @@ def pipeline_options(mapper: str, overrides: Mapping[str, Any] | None = None) ->
     if mapper == "global" and not hasattr(pycolmap, "global_mapping"):
         raise ConfigError(f"mapper=global needs a pycolmap with global_mapping; {pycolmap.__version__} has none")
     opts = pycolmap.GlobalPipelineOptions() if mapper == "global" else pycolmap.IncrementalPipelineOptions()
-    overrides = dict(overrides or {})
-    owned = sorted({"random_seed", "num_threads"} & set(overrides))
-    if owned:
-        raise ConfigError(f"map.mapper_options cannot set {owned}: map.seed and the thread count set them")
-    checked = _merge_checked(overrides, opts.todict(), "")
-    try:
-        opts.mergedict(checked)
-    except (TypeError, ValueError, AttributeError) as exc:  # pybind11's conversions: a value of the wrong type
-        raise ConfigError(f"map.mapper_options {overrides}: {exc}") from None
-    return opts
+    return _merge(opts, overrides or {})
 
 
 def run_mapper(
@@ -199,7 +208,7 @@ def run_mapper(
         ba = opts.mapper.bundle_adjustment
         ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
     if options:
-        opts.mergedict(_merge_checked(options, opts.todict(), ""))
+        _merge(opts, options)
     out_dir.mkdir(parents=True, exist_ok=True)
     if mapper == "global":
         models = pycolmap.global_mapping(database, image_dir, out_dir, opts)

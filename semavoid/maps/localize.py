@@ -21,6 +21,7 @@ from ..errors import ConfigError, DataError
 from ..eval.matching.matchers import Matcher
 from ..features import Features
 from .colmap import COLMAP_PIXEL_OFFSET, require_pycolmap
+from .query_camera import bogus_camera, map_camera, query_camera
 from .stats import MIN_ALIGNED, align_sim3, aligned_errors, pose_key, registered_cameras
 
 if TYPE_CHECKING:
@@ -87,27 +88,6 @@ def _correspondences(
     return corr, sum(len(p) for p, _ in matched), len(matched)
 
 
-# COLMAP's focal length prior of an image without EXIF (ImageReaderOptions.default_focal_length_factor)
-_FOCAL_PRIOR = 1.2
-
-
-def _query_camera(camera: Any, size: tuple[int, int]) -> Any:
-    """A ``pycolmap.Camera`` of a query of ``size``; a camera of another size is a :class:`DataError`. ``camera``
-    None: COLMAP's guess for an image it knows nothing of (``SIMPLE_RADIAL``, focal length 1.2 x the long side,
-    centred), whose focal length and distortion the pose estimation then refines."""
-    pycolmap = require_pycolmap()
-    if camera is None:
-        w, h = size
-        return pycolmap.Camera(
-            model="SIMPLE_RADIAL", width=w, height=h, params=[_FOCAL_PRIOR * max(w, h), w / 2, h / 2, 0.0]
-        )
-    if isinstance(camera, pycolmap.Camera):
-        if (camera.width, camera.height) != tuple(size):
-            raise DataError(f"{size[0]}x{size[1]} query, {camera.width}x{camera.height} camera")
-        return camera
-    return pycolmap.Camera(model="PINHOLE", width=size[0], height=size[1], params=[float(v) for v in camera])
-
-
 @dataclass
 class _Settings:
     """What every query is localised with."""
@@ -139,6 +119,9 @@ def _localize_one(
         return report, None
     report["inliers"] = int(ret["num_inliers"])
     if report["inliers"] < settings.min_inliers:
+        return report, None
+    if settings.estimate_camera and bogus_camera(camera):  # refined in place: a focal length COLMAP would refuse
+        report["camera"] = [float(v) for v in camera.params]
         return report, None
     pose = ret["cam_from_world"]
     qx, qy, qz, qw = pose.rotation.quat
@@ -176,30 +159,12 @@ def _truth_metrics(
     out: dict[str, Any] = {"aligned": len(names)}
     for p_t, r_t in thresholds:
         ok = sum(1 for q in located if reports[q]["rotation_error"] <= r_t and reports[q]["position_error"] <= p_t)
-        out[pose_key("localization", p_t, r_t)] = ok / len(judged) if judged and len(names) >= MIN_ALIGNED else np.nan
+        # no query can be judged against fewer than 3 aligned map images: each counts as wrong
+        recall = (ok / len(judged) if len(names) >= MIN_ALIGNED else 0.0) if judged else np.nan
+        out[pose_key("localization", p_t, r_t)] = recall
     for key in ("rotation_error", "position_error"):
         out[f"query_{key}_median"] = float(np.median([reports[q][key] for q in located])) if located else np.nan
     return out
-
-
-def _camera(rec: Any, camera: Any) -> Any:
-    """``camera`` checked: a ``pycolmap.Camera``, 4 pinhole intrinsics, or (None) the map's camera if all are alike,
-    else None: each query's camera is estimated."""
-    pycolmap = require_pycolmap()
-    if camera is None:
-        cams = list(rec.cameras.values())
-        # COLMAP's camera_mode=auto gives each image a camera of its own, all alike when the intrinsics were known
-        if cams and all(c.model == cams[0].model and np.array_equal(c.params, cams[0].params) for c in cams):
-            return cams[0]
-        log.info("the map's %d cameras differ and the queries' is not given: each query's focal length and "
-                 "distortion are estimated with its pose", len(cams))  # fmt: skip
-        return None
-    if isinstance(camera, pycolmap.Camera):
-        return camera
-    params = np.asarray(camera, float).ravel() if isinstance(camera, Sequence | np.ndarray) else np.zeros(0)
-    if len(params) != 4 or not np.isfinite(params).all() or min(params[:2]) <= 0:
-        raise ConfigError(f"the queries' camera must be a pycolmap.Camera or pinhole (fx, fy, cx, cy), got {camera!r}")
-    return tuple(float(v) for v in params)
 
 
 def _localize_all(
@@ -218,7 +183,7 @@ def _localize_all(
         try:
             if not np.isfinite(feats.keypoints).all():
                 raise DataError("NaN or infinite keypoints")
-            cam = _query_camera(camera, query_sizes[name])
+            cam = query_camera(camera, query_sizes[name])
         except DataError as e:
             log.warning("skipped query %s: %s", name, e)
             reports[name] = {"success": False, "inliers": 0, "correspondences": 0, "matches": 0, "map_images": 0,
@@ -285,7 +250,7 @@ def localize_queries(
     if max_error <= 0 or min_inliers < 1 or (top_n is not None and top_n < 1):
         raise ConfigError(f"need max_error > 0, min_inliers >= 1, top_n >= 1 or None; got {max_error}, "
                           f"{min_inliers}, {top_n}")  # fmt: skip
-    camera = _camera(rec, camera)
+    camera = map_camera(rec, camera)
     missing = [q for q in query_features if q not in query_sizes]
     if missing:
         raise DataError(f"{len(missing)} queries have no (W, H) in query_sizes, e.g. {missing[0]}")

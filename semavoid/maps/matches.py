@@ -32,9 +32,10 @@ def pair_key(name0: str, name1: str) -> str:
     return "/".join((name0.replace("/", "-"), name1.replace("/", "-")))
 
 
-def open_matches(path: str | Path, identity: str, *, overwrite: bool = False) -> h5py.File:
-    """Open (create, or append to) a matches file made with ``identity``; another identity is refused."""
-    return open_features(path, identity, overwrite=overwrite, hint=OVERWRITE_HINT)
+def open_matches(path: str | Path, identity: str, *, overwrite: bool = False, hint: str = OVERWRITE_HINT) -> h5py.File:
+    """Open (create, or append to) a matches file made with ``identity``; another identity is refused, ``hint``
+    saying what to do instead."""
+    return open_features(path, identity, overwrite=overwrite, hint=hint)
 
 
 def write_matches(

@@ -26,15 +26,15 @@ class MapOptions:
         pairs_file: hloc pairs file of ``pairs=file``.
         camera_mode: ``auto`` | ``single`` | ``per_folder`` | ``per_image`` (how images share a camera).
         mapper: ``incremental`` | ``global``.
-        mapper_options: COLMAP's options of the mapper, nested as pycolmap's ``todict()`` names them (e.g.
-            ``{mapper: {init_min_tri_angle: 24}}``; :func:`~semavoid.maps.colmap.pipeline_options`); None: COLMAP's.
         min_inliers: verified inliers a pair needs.
         ransac_max_error: verification threshold [px].
         seed: COLMAP's random seed.
+        overwrite: replace a finished map in the output folder.
+        mapper_options: COLMAP's options of the mapper, nested as pycolmap's ``todict()`` names them (e.g.
+            ``{mapper: {init_min_tri_angle: 24}}``; :func:`~semavoid.maps.colmap.pipeline_options`); None: COLMAP's.
         attempts: mappings of the verified database (seeds ``seed``, ``seed + 1000``, ...); the map is the one that
             registers the most images, then holds the most points (COLMAP's incremental mapper is not deterministic,
             and a bad initial pair can fold a map or leave most images out).
-        overwrite: replace a finished map in the output folder.
     """
 
     pairs: str = "exhaustive"
@@ -42,12 +42,12 @@ class MapOptions:
     pairs_file: str = ""
     camera_mode: str = "auto"
     mapper: str = "incremental"
-    mapper_options: dict[str, Any] | None = None
     min_inliers: int = 15
     ransac_max_error: float = 4.0
     seed: int = 0
-    attempts: int = 1
     overwrite: bool = False
+    mapper_options: dict[str, Any] | None = None
+    attempts: int = 1
 
     def __post_init__(self) -> None:
         if self.pairs not in ("exhaustive", "sequential", "file"):

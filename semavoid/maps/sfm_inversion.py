@@ -92,6 +92,10 @@ class SfmInversionConfig(InversionOptions):
         return InversionOptions(**{f.name: getattr(self, f.name) for f in dataclasses.fields(InversionOptions)})
 
 
+# what the refusal of an attacker's features or matches made with other settings tells the user to do
+_HINT = "use another output directory for the benchmark (its attacker's maps are kept in <first method>/attacker/)"
+
+
 def _features(inv: SfmInversionConfig, max_keypoints: int) -> tuple[PlainExtractor, dict[str, Any]]:
     spec = features_spec(inv.attacker_features, inv.attacker_overrides, max_keypoints)
     return PlainExtractor(build_features(spec)), spec
@@ -129,8 +133,8 @@ def map_attacker(
     for name, make in tqdm(scenes.items(), desc="attacker maps", unit="scene"):
         folder = root / name
         inputs = make(folder / "scene")
-        with FeatureCache(folder / "features.h5", extractor) as cache:
-            prep = prepare_map(inputs, cache, own_matcher, folder, opts, metric=extractor.method.metric)
+        with FeatureCache(folder / "features.h5", extractor, hint=_HINT) as cache:
+            prep = prepare_map(inputs, cache, own_matcher, folder, opts, metric=extractor.method.metric, hint=_HINT)
         rec, summary = reconstruct(prep, opts, folder, opts.seed)
         if rec is None:
             log.warning("inversion: the attacker's scene %s gave no map (%s); skipped", name, summary["failure"])

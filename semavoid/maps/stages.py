@@ -17,7 +17,7 @@ from ..eval.core.cache import FeatureCache
 from ..eval.matching.matchers import Matcher
 from ..features import Features
 from ..io.images import file_source, read_rgb
-from .matches import MAX_HLOC_KEYPOINTS, has_matches, open_matches, read_matches, write_matches
+from .matches import MAX_HLOC_KEYPOINTS, OVERWRITE_HINT, has_matches, open_matches, read_matches, write_matches
 
 log = logging.getLogger("semavoid.maps")
 
@@ -90,12 +90,14 @@ def match_all(
     metric: str,
     identity: str,
     out: Path,
+    hint: str = OVERWRITE_HINT,
 ) -> dict[tuple[str, str], np.ndarray]:
     """Matches of every pair, in ``matches.h5``: a pair already there is read back, unless either image's features
-    changed since (an edited image extracted anew), then it is matched again."""
+    changed since (an edited image extracted anew), then it is matched again. ``hint``: what the refusal of a
+    matches file made with another matcher tells the user to do."""
     result = {}
     digest = {n: features_digest(feats[n]) for n in {n for pair in pairs for n in pair}}
-    with open_matches(out / "matches.h5", identity) as f:
+    with open_matches(out / "matches.h5", identity, hint=hint) as f:
         for a, b in tqdm(pairs, desc="matches", unit="pair"):
             stamp = f"{digest[a]}:{digest[b]}"
             if not has_matches(f, a, b, stamp):

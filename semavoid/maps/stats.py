@@ -186,14 +186,16 @@ def pose_errors(
             fraction of the ground-truth images (unregistered ones count as wrong) within both.
 
     Returns:
-        median rotation and position errors, ``pose@<pos>m,<rot>deg`` fractions and the count aligned; empty when fewer
-        than 3 registered images have a ground truth.
+        median rotation and position errors, ``pose@<pos>m,<rot>deg`` fractions and the count aligned. When fewer
+        than 3 registered images have a ground truth (``rec`` None: nothing reconstructed) no image can be judged:
+        every ``pose@`` is 0 and there are no medians; empty without a ``truth``.
     """
-    if rec is None:
+    if not truth:
         return {}
-    names, R_e, c_e, R_g, c_g = registered_cameras(rec, truth)
+    names, R_e, c_e, R_g, c_g = registered_cameras(rec, truth) if rec is not None else ([], None, None, None, None)
     if len(names) < MIN_ALIGNED:
-        return {}
+        return {"aligned": len(names), **{pose_key("pose", p, r): 0.0 for p, r in zip(position_thresholds,
+                                                                                    rotation_thresholds)}}  # fmt: skip
     rot, pos = aligned_errors(align_sim3(R_e, c_e, R_g, c_g), R_e, c_e, R_g, c_g)
     out = {"aligned": len(names), "rotation_error_median": float(np.median(rot)), "position_error_median":
            float(np.median(pos))}  # fmt: skip

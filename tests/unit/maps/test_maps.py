@@ -93,6 +93,10 @@ def test_a_pair_is_matched_again_when_its_features_change(tmp_path):
     three = {"a": features(3, 1), "b": features(3, 1)}  # the images extracted anew, e.g. after an edit
     again = match_all(three, sizes, pairs, Counting(), "l2", "id", tmp_path)[("a", "b")]
     assert Counting.calls == 2 and len(again) == 3 and again.max() < 3
+    with pytest.raises(ConfigError, match="map.overwrite=true"):  # another matcher's file: semavoid-map's advice
+        match_all(three, sizes, pairs, Counting(), "l2", "another matcher", tmp_path)
+    with pytest.raises(ConfigError, match="benchmark.map.overwrite=true"):  # or the caller's
+        match_all(three, sizes, pairs, Counting(), "l2", "another matcher", tmp_path, "benchmark.map.overwrite=true")
 
 
 def test_match_scores_are_descriptor_similarities():
@@ -185,6 +189,11 @@ def test_a_finished_map_is_refused_and_an_interrupted_one_resumes(scene, scene_d
     # an overwrite that reconstructs nothing leaves nothing of the old map beside its failure
     s = _map(scene, scene_dir, tmp_path / "m", overwrite=True, mapper_options={"min_num_matches": 10**5})
     assert "failure" in s and not (tmp_path / "m" / "sparse").exists() and not (tmp_path / "m" / "map.png").exists()
+    project = tmp_path / "project"  # a folder that holds no map: overwrite leaves its sub-folders alone
+    (project / "models").mkdir(parents=True)
+    (project / "models" / "mine.txt").write_text("not a map\n")
+    assert _map(scene, scene_dir, project, overwrite=True)["registered"] == 8
+    assert (project / "models" / "mine.txt").is_file()
 
 
 def test_bad_inputs_are_named_not_crashed(scene, scene_dir, tmp_path):
@@ -233,10 +242,11 @@ def test_no_reconstruction_says_why(scene, scene_dir, tmp_path):
     s = build_map(folder.inputs, Scrambled(scene), MutualNNMatcher(), tmp_path / "none", MapOptions(min_inliers=30))
     assert s["registered"] == 0 and "COLMAP reconstructed nothing" in s["failure"]
     assert set(s["unregistered"]) == set(folder.inputs.names)
-    # the figures of a failed map are its zeros, so that a benchmark's median over runs counts it
-    assert s["points_on_class"] == 0 and s["pose@0.05m,0.5deg"] == s["pose@0.5m,5deg"] == 0.0
+    # a failed map posed no view and localised no query, so that a benchmark's median over runs counts it as wrong;
+    # its class counts stay absent (zero points on people would read as the best figure)
+    assert s["pose@0.05m,0.5deg"] == s["pose@0.5m,5deg"] == 0.0 and s["aligned"] == 0
     assert s["queries"] == 2 and s["localized"] == 0.0 and s["localization@0.05m,0.5deg"] == 0.0
-    assert "rotation_error_median" not in s
+    assert "rotation_error_median" not in s and "points_on_class" not in s
 
 
 def test_semavoid_map_command_maps_the_courtyard_with_sift(scene_dir, tmp_path):
@@ -255,95 +265,6 @@ def test_semavoid_map_command_maps_the_courtyard_with_sift(scene_dir, tmp_path):
         bad = compose("map", [f"images={scene_dir}", "features=sift", f"output={tmp_path / 'x'}", "+mapp=1"])
     with pytest.raises(ConfigError, match="mapp"):
         make_map(bad)
-
-
-def test_global_mapper_maps_the_courtyard(scene, scene_dir, tmp_path):
-    s = _map(scene, scene_dir, tmp_path / "global", queries=False, mapper="global")
-    assert s["registered"] == 8 and s["rotation_error_median"] < 1e-2
-    known = [float(v) for v in (scene_dir / "intrinsics.txt").read_text().split()]
-    for camera in pycolmap.Reconstruction(tmp_path / "global" / "sparse" / "0").cameras.values():
-        assert list(camera.params) == known  # kept fixed by GLOMAP's bundle adjustment too
-
-
-def test_mapper_options_reach_colmap_and_a_typo_fails_before_mapping(scene, scene_dir, tmp_path):
-    given = {"mapper": {"init_min_tri_angle": 24, "image_selection_method": "MAX_VISIBLE_POINTS_NUM"}}
-    opts = colmap.pipeline_options("incremental", given | {"min_model_size": 5})
-    assert opts.mapper.init_min_tri_angle == 24 and opts.min_model_size == 5
-    assert opts.mapper.image_selection_method.name == "MAX_VISIBLE_POINTS_NUM"
-    assert opts.mapper.init_min_num_inliers == pycolmap.IncrementalPipelineOptions().mapper.init_min_num_inliers
-    with pytest.raises(ConfigError, match=r"mapper_options\.mapper\.init_min_tri_angl .*init_min_tri_angle"):
-        MapOptions(mapper_options={"mapper": {"init_min_tri_angl": 24}})
-    with pytest.raises(ConfigError, match="random_seed"):
-        MapOptions(mapper_options={"random_seed": 3})
-    with pytest.raises(ConfigError, match="min_model_size"):
-        MapOptions(mapper_options={"min_model_size": "many"})
-    with pytest.raises(ConfigError, match="MIN_UNCERTAINTY"):
-        MapOptions(mapper_options={"mapper": {"image_selection_method": "BEST"}})
-    with pytest.raises(ConfigError, match="group of options"):
-        MapOptions(mapper_options={"mapper": 3})
-    # in a real mapping: the pairs hold about 400 matches, and COLMAP maps no pair with fewer than min_num_matches
-    s = _map(scene, scene_dir, tmp_path / "small", queries=False, mapper_options={"min_num_matches": 10**5})
-    assert s["registered"] == 0 and "COLMAP reconstructed nothing" in s["failure"]
-    assert s["mapper"] == {"name": "incremental", "options": {"min_num_matches": 10**5}}
-    assert _map(scene, scene_dir, tmp_path / "default", queries=False)["registered"] == 8
-
-
-def test_images_of_two_sizes_map_with_a_camera_each_and_their_pictures(scene, scene_dir, tmp_path):
-    import shutil
-
-    import cv2
-
-    root = tmp_path / "sizes"
-    shutil.copytree(scene_dir, root)
-    (root / "intrinsics.txt").unlink()  # COLMAP's guess from each size, refined by bundle adjustment
-    big = [n for n in scene.names if not n.startswith("query")][::2]
-    for name in big:  # every other view 1.5x larger, its mask too
-        for sub, interp in (("images", cv2.INTER_LINEAR), ("masks", cv2.INTER_NEAREST)):
-            f = root / sub / name
-            cv2.imwrite(str(f), cv2.resize(cv2.imread(str(f), cv2.IMREAD_UNCHANGED), (288, 216), interpolation=interp))
-
-    class Scaled(ProjectedPoints):  # the exact projections, in the pixels of the larger views where they are
-        def __call__(self, image, record):
-            f = super().__call__(image, record)
-            s = image.shape[1] / scene.images[self.index[record["name"]]].shape[1]
-            return Features(((f.keypoints + 0.5) * s - 0.5).astype(np.float32), f.scores, f.descriptors)
-
-    folder = read_map_folder(root, thresholds=THRESHOLDS)
-    folder.inputs.queries = []
-    s = build_map(folder.inputs, Scaled(scene), MutualNNMatcher(), tmp_path / "map", MapOptions())
-    assert s["registered"] == 8 and s["reprojection_error"] < 0.05 and s["rotation_error_median"] < 0.1
-    rec = pycolmap.Reconstruction(tmp_path / "map" / "sparse" / "0")
-    sizes = {(c.width, c.height) for c in rec.cameras.values()}
-    assert sizes == {(192, 144), (288, 216)}
-    focal = {(c.width, c.height): c.params[0] for c in rec.cameras.values()}  # refined to the true focal lengths
-    assert abs(focal[(288, 216)] - 1.5 * scene.K[0, 0]) < 1.0 and abs(focal[(192, 144)] - scene.K[0, 0]) < 1.0
-    picture = cv2.imread(str(tmp_path / "map" / "reprojections.png"))
-    assert picture is not None and picture.shape[0] > 2 * 216  # two rows of tiles, each as large as the largest
-    with pytest.raises(
-        ConfigError, match=r"camera_mode=single .* 2 sizes \(view_000.png: 288x216, view_001.png: 192x144"
-    ):
-        build_map(
-            folder.inputs, Scaled(scene), MutualNNMatcher(), tmp_path / "single", MapOptions(camera_mode="single")
-        )
-    folder.inputs.intrinsics = [1.0, 1.0, 1.0, 1.0]
-    with pytest.raises(DataError, match="intrinsics.txt gives one camera, but the images come in 2 sizes"):
-        build_map(folder.inputs, Scaled(scene), MutualNNMatcher(), tmp_path / "known", MapOptions())
-
-
-def test_attempts_keep_the_largest_mapping(scene, scene_dir, tmp_path, monkeypatch):
-    real, seeds = colmap.run_mapper, []
-
-    def first_fails(*args, seed, **kw):  # a bad initial pair in the first attempt: nothing reconstructed
-        seeds.append(seed)
-        return None if len(seeds) == 1 else real(*args, seed=seed, **kw)
-
-    monkeypatch.setattr(colmap, "run_mapper", first_fails)
-    s = _map(scene, scene_dir, tmp_path / "a", queries=False, attempts=3, seed=7)
-    assert seeds == [7, 1007, 2007] and s["registered"] == 8 and s["seed"] == 7
-    assert [a["registered"] for a in s["attempts"]] == [0, 8, 8] and s["attempts"][1]["seed"] == 1007
-    assert pycolmap.Reconstruction(tmp_path / "a" / "sparse" / "0").num_reg_images() == 8
-    with pytest.raises(ConfigError, match="attempts must be >= 1"):
-        MapOptions(attempts=0)
 
 
 def test_supersampling_keeps_the_labels_and_converges():

@@ -112,3 +112,14 @@ def test_tum_source_reads_frames_and_inverts_the_trajectory(tmp_path):
     assert inputs.intrinsics[2] == K[0, 2] + 0.5  # COLMAP's convention
     with pytest.raises(ConfigError, match="intrinsics"):
         tum_inputs(tmp_path, "", None, step=2, queries=0, thresholds=())
+
+
+def test_a_failed_run_counts_as_wrong_in_the_medians_and_leaves_the_class_counts_alone():
+    from semavoid.maps.benchmark import _aggregate, _scalars
+
+    good = {"registered": 24, "points_on_class": 10, "pose@0.25m,2deg": 1.0, "rotation_error_median": 0.5,
+            "localization@0.25m,2deg": 1.0}  # fmt: skip
+    failed = {"registered": 0, "pose@0.25m,2deg": 0.0, "localization@0.25m,2deg": 0.0, "aligned": 0}
+    m = _aggregate([_scalars(good), _scalars(failed), _scalars(failed)])
+    assert m["registered"] == 0 and m["pose@0.25m,2deg"] == 0.0 and m["localization@0.25m,2deg"] == 0.0
+    assert m["points_on_class"] == 10 and m["rotation_error_median"] == 0.5  # medians of the runs that have them

@@ -113,6 +113,10 @@ def test_recall_counts_each_threshold_over_all_queries(courtyard):
     assert s["localization@0.25m,2deg"] == 0.25  # exact only
     assert s["localization@0.5m,5deg"] == 0.75  # all but the random query
     assert s["query_position_error_median"] == pytest.approx(per["exact"]["position_error"], abs=1e-3)
+    two = {n: courtyard.truth[n] for n in ["view_000.png", "view_001.png", *courtyard.folder.queries]}
+    s = courtyard.localize(truth=two)  # 2 map images with a truth: no frame to judge the queries in, both wrong
+    assert s["localized"] == 1.0 and s["aligned"] == 2 and s["localization@0.25m,2deg"] == 0.0
+    assert np.isnan(courtyard.localize(truth={})["localization@0.25m,2deg"])  # no query has a truth: not judged
 
 
 def test_top_n_map_images(courtyard):
