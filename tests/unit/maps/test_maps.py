@@ -19,26 +19,9 @@ from semavoid.maps.matches import MAX_HLOC_KEYPOINTS, open_matches, pair_key, re
 from semavoid.maps.pairs import make_pairs, read_pairs, sequential_pairs, write_pairs
 from semavoid.maps.stages import match_all, match_scores
 from semavoid.maps.stats import align_sim3, class_statistics
-from tests.fixtures.maps import ProjectedPoints, tiny_scene
+from tests.fixtures.maps import TINY_THRESHOLDS, ProjectedPoints, map_tiny
 
-THRESHOLDS = [(0.05, 0.5), (0.5, 5.0)]
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return tiny_scene()
-
-
-@pytest.fixture(scope="module")
-def scene_dir(scene, tmp_path_factory):
-    return write_scene(scene, tmp_path_factory.mktemp("courtyard"))
-
-
-def _map(scene, scene_dir, out, queries=True, **opts):
-    folder = read_map_folder(scene_dir, thresholds=THRESHOLDS)
-    if not queries:
-        folder.inputs.queries = []
-    return build_map(folder.inputs, ProjectedPoints(scene), MutualNNMatcher(), out, MapOptions(**opts))
+THRESHOLDS = TINY_THRESHOLDS
 
 
 def test_pairs_exhaustive_sequential_and_hloc_file(tmp_path):
@@ -110,7 +93,7 @@ def test_match_scores_are_descriptor_similarities():
 
 
 def test_exact_correspondences_give_the_true_cameras(scene, scene_dir, tmp_path):
-    s = _map(scene, scene_dir, tmp_path / "map")
+    s = map_tiny(scene, scene_dir, tmp_path / "map")
     assert s["registered"] == s["images"] == 8  # the queries stay out of the map
     assert s["reprojection_error"] < 1e-3 and s["rotation_error_median"] < 1e-3
     assert s["position_error_median"] < 1e-3 and s["pose@0.05m,0.5deg"] == 1.0
@@ -122,15 +105,15 @@ def test_exact_correspondences_give_the_true_cameras(scene, scene_dir, tmp_path)
 
 
 def test_pixel_shift_applied_the_wrong_way_makes_the_map_worse(scene, scene_dir, tmp_path, monkeypatch):
-    right = _map(scene, scene_dir, tmp_path / "right", queries=False)
+    right = map_tiny(scene, scene_dir, tmp_path / "right", queries=False)
     monkeypatch.setattr(colmap, "COLMAP_PIXEL_OFFSET", -0.5)  # the intrinsics (intrinsics.txt) stay correct
-    wrong = _map(scene, scene_dir, tmp_path / "wrong", queries=False)
+    wrong = map_tiny(scene, scene_dir, tmp_path / "wrong", queries=False)
     assert wrong["reprojection_error"] > 100 * right["reprojection_error"]
     # one pixel off with fixed intrinsics is about 1 / f rad (0.34 deg at f = 166 px) at the image border
     assert wrong["rotation_error_median"] > 0.03 > 100 * right["rotation_error_median"]
 
 
-def test_points_on_the_class_of_a_hand_built_map():
+def test_points_on_the_class_of_a_hand_builtmap_tiny():
     rec = pycolmap.Reconstruction()
     cam = pycolmap.Camera(model="PINHOLE", width=10, height=10, params=[10, 10, 5, 5], camera_id=1)
     rec.add_camera_with_trivial_rig(cam)
@@ -171,35 +154,35 @@ def test_sim3_alignment_recovers_a_known_similarity():
 
 
 def test_a_finished_map_is_refused_and_an_interrupted_one_resumes(scene, scene_dir, tmp_path):
-    _map(scene, scene_dir, tmp_path / "m")
+    map_tiny(scene, scene_dir, tmp_path / "m")
     with pytest.raises(ConfigError, match="map.overwrite=true"):
-        _map(scene, scene_dir, tmp_path / "m")
+        map_tiny(scene, scene_dir, tmp_path / "m")
     (tmp_path / "m" / "summary.json").unlink()  # as a run killed during mapping leaves it
     with h5py.File(tmp_path / "m" / "matches.h5") as f:
         stored = len(f)
-    s = _map(scene, scene_dir, tmp_path / "m")
+    s = map_tiny(scene, scene_dir, tmp_path / "m")
     assert s["registered"] == 8
     with h5py.File(tmp_path / "m" / "matches.h5") as f:
         assert len(f) == stored
-    assert _map(scene, scene_dir, tmp_path / "m", overwrite=True)["registered"] == 8
+    assert map_tiny(scene, scene_dir, tmp_path / "m", overwrite=True)["registered"] == 8
     (tmp_path / "m" / "summary.json").unlink()
     other = read_map_folder(scene_dir).inputs  # another feature method in the unfinished folder: refused, with the key
     with pytest.raises(ConfigError, match="map.overwrite=true"):
         build_map(other, ProjectedPoints(scene, n=300), MutualNNMatcher(), tmp_path / "m", MapOptions())
     # an overwrite that reconstructs nothing leaves nothing of the old map beside its failure
-    s = _map(scene, scene_dir, tmp_path / "m", overwrite=True, mapper_options={"min_num_matches": 10**5})
+    s = map_tiny(scene, scene_dir, tmp_path / "m", overwrite=True, mapper_options={"min_num_matches": 10**5})
     assert "failure" in s and not (tmp_path / "m" / "sparse").exists() and not (tmp_path / "m" / "map.png").exists()
     project = tmp_path / "project"  # a folder that holds no map: overwrite leaves its sub-folders alone
     (project / "models").mkdir(parents=True)
     (project / "models" / "mine.txt").write_text("not a map\n")
-    assert _map(scene, scene_dir, project, overwrite=True)["registered"] == 8
+    assert map_tiny(scene, scene_dir, project, overwrite=True)["registered"] == 8
     assert (project / "models" / "mine.txt").is_file()
 
 
 def test_bad_inputs_are_named_not_crashed(scene, scene_dir, tmp_path):
     broken = write_scene(scene, tmp_path / "broken")
     (broken / "images" / "view_003.png").write_bytes(b"not a png")
-    s = _map(scene, broken, tmp_path / "out")
+    s = map_tiny(scene, broken, tmp_path / "out")
     assert s["skipped"] == ["view_003.png"] and s["registered"] == 7
 
     class NaNs(ProjectedPoints):
@@ -227,7 +210,7 @@ def test_bad_inputs_are_named_not_crashed(scene, scene_dir, tmp_path):
     labels = cv2.imread(str(mask), cv2.IMREAD_UNCHANGED)
     cv2.imwrite(str(mask), cv2.resize(labels, (96, 72), interpolation=cv2.INTER_NEAREST))
     with pytest.raises(DataError, match=r"view_002.png: its class mask is 96x72 px, the image 192x144"):
-        _map(scene, small, tmp_path / "small_out")
+        map_tiny(scene, small, tmp_path / "small_out")
 
 
 @pytest.mark.slow

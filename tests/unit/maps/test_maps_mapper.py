@@ -14,27 +14,10 @@ from semavoid.eval.matching.matchers import MutualNNMatcher
 from semavoid.features import Features
 from semavoid.maps import colmap
 from semavoid.maps.build import MapOptions, build_map
-from semavoid.maps.folder import read_map_folder, write_scene
-from tests.fixtures.maps import ProjectedPoints, tiny_scene
+from semavoid.maps.folder import read_map_folder
+from tests.fixtures.maps import TINY_THRESHOLDS, ProjectedPoints, map_tiny
 
-THRESHOLDS = [(0.05, 0.5), (0.5, 5.0)]
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return tiny_scene()
-
-
-@pytest.fixture(scope="module")
-def scene_dir(scene, tmp_path_factory):
-    return write_scene(scene, tmp_path_factory.mktemp("courtyard"))
-
-
-def _map(scene, scene_dir, out, queries=True, **opts):
-    folder = read_map_folder(scene_dir, thresholds=THRESHOLDS)
-    if not queries:
-        folder.inputs.queries = []
-    return build_map(folder.inputs, ProjectedPoints(scene), MutualNNMatcher(), out, MapOptions(**opts))
+THRESHOLDS = TINY_THRESHOLDS
 
 
 def test_mapper_options_reach_colmap_and_a_typo_fails_before_mapping(scene, scene_dir, tmp_path):
@@ -54,10 +37,10 @@ def test_mapper_options_reach_colmap_and_a_typo_fails_before_mapping(scene, scen
     with pytest.raises(ConfigError, match="group of options"):
         MapOptions(mapper_options={"mapper": 3})
     # in a real mapping: the pairs hold about 400 matches, and COLMAP maps no pair with fewer than min_num_matches
-    s = _map(scene, scene_dir, tmp_path / "small", queries=False, mapper_options={"min_num_matches": 10**5})
+    s = map_tiny(scene, scene_dir, tmp_path / "small", queries=False, mapper_options={"min_num_matches": 10**5})
     assert s["registered"] == 0 and "COLMAP reconstructed nothing" in s["failure"]
     assert s["mapper"] == {"name": "incremental", "options": {"min_num_matches": 10**5}}
-    assert _map(scene, scene_dir, tmp_path / "default", queries=False)["registered"] == 8
+    assert map_tiny(scene, scene_dir, tmp_path / "default", queries=False)["registered"] == 8
 
 
 def test_images_of_two_sizes_map_with_a_camera_each_and_their_pictures(scene, scene_dir, tmp_path):
@@ -114,7 +97,7 @@ def test_attempts_keep_the_largest_mapping(scene, scene_dir, tmp_path, monkeypat
         return None if k == 2 else _thinned(real(*args, seed=seed, **kw), 50 if k == 0 else 0)
 
     monkeypatch.setattr(colmap, "run_mapper", attempts)
-    s = _map(scene, scene_dir, tmp_path / "a", queries=False, attempts=3, seed=7)
+    s = map_tiny(scene, scene_dir, tmp_path / "a", queries=False, attempts=3, seed=7)
     assert seeds == [7, 1007, 2007] and s["seed"] == 7 and s["registered"] == 8
     full = s["attempts"][1]["points3D"]
     assert [(a["registered"], a["points3D"]) for a in s["attempts"]] == [(8, full - 50), (8, full), (0, 0)]
@@ -133,7 +116,7 @@ def test_of_colmaps_models_the_map_is_the_one_with_most_images_then_points(scene
         return {0: _thinned(pycolmap.Reconstruction(full), 30), 1: full}
 
     monkeypatch.setattr(pycolmap, "incremental_mapping", two_models)
-    s = _map(scene, scene_dir, tmp_path / "m", queries=False)
+    s = map_tiny(scene, scene_dir, tmp_path / "m", queries=False)
     assert s["registered"] == 8 and s["points3D"] == made["full"]
 
 
@@ -147,7 +130,7 @@ def test_mapper_options_refuse_the_seeds_at_any_depth_and_take_enum_members():
 
 
 def test_global_mapper_maps_the_courtyard(scene, scene_dir, tmp_path):
-    s = _map(scene, scene_dir, tmp_path / "global", queries=False, mapper="global")
+    s = map_tiny(scene, scene_dir, tmp_path / "global", queries=False, mapper="global")
     assert s["registered"] == 8 and s["rotation_error_median"] < 1e-2
     known = [float(v) for v in (scene_dir / "intrinsics.txt").read_text().split()]
     for camera in pycolmap.Reconstruction(tmp_path / "global" / "sparse" / "0").cameras.values():
