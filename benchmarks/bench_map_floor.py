@@ -13,6 +13,9 @@ fixed, and reports COLMAP's mean reprojection error; the rows differ only in the
 - ``<method> refine=<r>, semavoid-map``: the same keypoints matched by semavoid-map's matcher: the map the command
   makes.
 
+Each row gives COLMAP's mean reprojection error (over points, of each point's mean) and, over every observation, the
+median error and the share above 1 px.
+
     python benchmarks/bench_map_floor.py [--features demo_teacher] [--max-keypoints 512] [--noise 0.42] [--threads 2]
 """
 
@@ -95,10 +98,22 @@ def map_of(inputs, work: Path, tag: str, kps: dict, matches: dict, threads: int)
     return colmap.run_mapper(db, inputs.image_dir, work / tag, fixed_intrinsics=True, num_threads=threads)
 
 
+def observation_errors(rec) -> np.ndarray:
+    """The reprojection error [px] of every observation of ``rec`` (COLMAP's mean is over points, of their means)."""
+    errors = []
+    for point in rec.points3D.values():
+        for el in point.track.elements:
+            image = rec.images[el.image_id]
+            xy = image.points2D[el.point2D_idx].xy
+            errors.append(np.linalg.norm(np.asarray(image.project_point(point.xyz)) - xy))
+    return np.asarray(errors)
+
+
 def row(label: str, rec, n: int, seconds: tuple[float, float]) -> None:
-    s = map_statistics(rec, n)
+    s, e = map_statistics(rec, n), observation_errors(rec)
     print(f"| {label} | {s['registered']}/{n} | {s['points3D']} | {s['track_length']:.1f} | "
-          f"{s['reprojection_error']:.3f} | {seconds[0]:.1f} ({seconds[1]:.1f}) |")  # fmt: skip
+          f"{s['reprojection_error']:.3f} | {np.median(e):.3f} | {(e > 1).mean():.1%} | "
+          f"{seconds[0]:.1f} ({seconds[1]:.1f}) |")  # fmt: skip
 
 
 def main() -> None:
@@ -113,8 +128,9 @@ def main() -> None:
         work = Path(tmp)
         inputs = read_map_folder(write_scene(scene, work / "courtyard")).inputs
         names, n = inputs.names, len(inputs.names)
-        print("| correspondences | registered | points | track length | reprojection error [px] | wall (CPU) s |")
-        print("|---|---:|---:|---:|---:|---:|")
+        print("| correspondences | registered | points | track length | reprojection error [px] | observations: "
+              "median [px] | over 1 px | wall (CPU) s |")  # fmt: skip
+        print("|---|---:|---:|---:|---:|---:|---:|---:|")
         tracks = exact_tracks(scene, names, 60, np.random.default_rng(0))
         for noise, whole in ((0.0, False), (0.0, True), (args.noise, False), (args.noise, True)):
             w, c = time.perf_counter(), time.process_time()
