@@ -162,16 +162,12 @@ def _failure(prep: PreparedMap, min_inliers: int) -> str:
     )
 
 
-def _nothing_found(inputs: MapInputs, names: Sequence[str], queries: int) -> dict[str, Any]:
-    """The figures of a map that reconstructed nothing: no view posed, no query localised (so a benchmark's medians
-    count a failed run as wrong); the class counts and the error medians stay absent."""
-    truth = {n: inputs.truth[n] for n in names if n in inputs.truth}
-    pos, rot = zip(*inputs.thresholds) if inputs.thresholds else ((), ())
-    out: dict[str, Any] = pose_errors(None, truth, pos, rot)
-    if inputs.queries:
-        out |= {"queries": queries, "localized": 0.0, "localization": {"per_query": {}, "skipped": []}}
-        if any(q in inputs.truth for q in inputs.queries):
-            out |= {pose_key("localization", p, r): 0.0 for p, r in inputs.thresholds or DEFAULT_THRESHOLDS}
+def _nothing_localized(inputs: MapInputs, queries: int) -> dict[str, Any]:
+    """The localisation figures of a map that reconstructed nothing: no query localised, so a benchmark's medians
+    count a failed run as wrong."""
+    out: dict[str, Any] = {"queries": queries, "localized": 0.0, "localization": {"per_query": {}, "skipped": []}}
+    if any(q in inputs.truth for q in inputs.queries):
+        out |= {pose_key("localization", p, r): 0.0 for p, r in inputs.thresholds or DEFAULT_THRESHOLDS}
     return out
 
 
@@ -209,9 +205,13 @@ def reconstruct(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tu
     summary["skipped"] = prep.skipped
     summary["unregistered"] = _unregistered(rec, prep.names, prep.raw, prep.verified)
     summary["verified_pairs"] = len(prep.verified)
-    if rec is None:
+    # pose@ is 0 for a map that posed too few views to align (or none): a failed run counts as wrong
+    pos, rot = zip(*inputs.thresholds) if inputs.thresholds else ((), ())
+    summary.update(pose_errors(rec, {n: inputs.truth[n] for n in prep.names if n in inputs.truth}, pos, rot))
+    if rec is None:  # the class counts and the error medians stay absent
         summary["failure"] = _failure(prep, opts.min_inliers)
-        summary.update(_nothing_found(inputs, prep.names, sum(q in prep.features for q in inputs.queries)))
+        if inputs.queries:
+            summary.update(_nothing_localized(inputs, sum(q in prep.features for q in inputs.queries)))
         return None, summary
     (out / "sparse" / "0").mkdir(parents=True, exist_ok=True)
     rec.write(out / "sparse" / "0")
@@ -220,10 +220,6 @@ def reconstruct(prep: PreparedMap, opts: MapOptions, out: Path, seed: int) -> tu
     reprojection_overlays(rec, inputs.image_dir, inputs.masks, out / "reprojections.png")
     if inputs.masks:
         summary.update(class_statistics(rec, inputs.masks))
-    truth = {n: inputs.truth[n] for n in prep.names if n in inputs.truth}
-    if truth:
-        pos, rot = zip(*inputs.thresholds) if inputs.thresholds else ((), ())
-        summary.update(pose_errors(rec, truth, pos, rot))
     if inputs.queries:
         summary.update(_localize(prep, rec))
     return rec, summary

@@ -120,15 +120,14 @@ def _localize_one(
     report["inliers"] = int(ret["num_inliers"])
     if report["inliers"] < settings.min_inliers:
         return report, None
-    if settings.estimate_camera and bogus_camera(camera):  # refined in place: a focal length COLMAP would refuse
-        report["camera"] = [float(v) for v in camera.params]
-        return report, None
+    if settings.estimate_camera:
+        report["camera"] = [float(v) for v in camera.params]  # refined in place: SIMPLE_RADIAL (f, cx, cy, k)
+        if bogus_camera(camera):  # a focal length or distortion COLMAP's mapper would refuse
+            return report, None
     pose = ret["cam_from_world"]
     qx, qy, qz, qw = pose.rotation.quat
     report["success"] = True
     report["cam_from_world"] = [float(v) for v in (qw, qx, qy, qz, *pose.translation)]
-    if settings.estimate_camera:
-        report["camera"] = [float(v) for v in camera.params]  # refined in place: SIMPLE_RADIAL (f, cx, cy, k)
     return report, (pose.rotation.matrix(), np.asarray(pose.translation, float))
 
 
